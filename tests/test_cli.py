@@ -1,0 +1,95 @@
+"""The command line: results on success, one-line errors with exit 2 and no file on bad input."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import trimesh
+
+EXE = [sys.executable, "-m", "tpms_cad.cli"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def test_stl_command_writes_a_watertight_file(tmp_path):
+    out = tmp_path / "cell.stl"
+    r = run("stl", "--type", "P", "--porosity", "0.7", "--resolution", "32", "-o", str(out), "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["watertight"] and report["bodies"] == 1
+    assert abs(report["volume_error"]) < 0.005
+    mesh = trimesh.load(str(out))
+    assert mesh.is_watertight
+    assert [p.name for p in tmp_path.iterdir()] == ["cell.stl"]  # no temp file left behind
+
+
+def test_ascii_stl(tmp_path):
+    out = tmp_path / "cell.stl"
+    r = run("stl", "-t", "d", "--porosity", "0.6", "--resolution", "16", "--ascii", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    assert out.read_text().startswith("solid")
+
+
+BAD = [
+    (["--type", "foo", "--porosity", "0.5"], "unknown --type 'foo'"),
+    (["--type", "G", "--porosity", "0"], "< porosity <"),
+    (["--type", "G", "--porosity", "1"], "< porosity <"),
+    (["--type", "G", "--porosity", "1.5"], "< porosity <"),
+    (["--type", "G", "--porosity", "nan"], "finite"),
+    (["--type", "P", "--porosity", "0.3"], "one piece with open pores"),
+    (["--type", "G", "--porosity", "0.5", "--cell-size", "-1"], "--cell-size must be > 0"),
+    (["--type", "G", "--porosity", "0.5", "--cell-size", "0"], "--cell-size must be > 0"),
+    (["--type", "G", "--porosity", "0.5", "--cells", "0"], "--cells must be whole numbers from 1"),
+    (["--equation", "cos(X", "--porosity", "0.5"], "not a valid expression"),
+    (["--equation", "os.system('x')", "--porosity", "0.5"], "not allowed"),
+    (["--type", "G"], "give --porosity"),
+    (["--type", "G", "--porosity", "abc"], "invalid float value"),
+    (["--type", "G", "--porosity", "0.5", "--resolution", "2"], "--resolution must be from 8 to 400"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD)
+def test_bad_input_is_one_line_exit_2_no_file(args, message, tmp_path):
+    out = tmp_path / "x.stl"
+    r = run("stl", *args, "-o", str(out))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("target,message", [("missing/x.stl", "does not exist"), (".", "is a folder"),
+                                            ("x.obj", "must end in .stl")])
+def test_unwritable_output_is_refused_before_work(target, message, tmp_path):
+    r = run("stl", "-t", "G", "--porosity", "0.5", "-o", target, cwd=tmp_path)
+    assert r.returncode == 2 and message in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_calibrate_writes_table_fit_and_plot(tmp_path):
+    csv_path, png_path = tmp_path / "t.csv", tmp_path / "t.png"
+    r = run("calibrate", "--type", "primitive", "--csv", str(csv_path), "--plot", str(png_path), "--json")
+    assert r.returncode == 0, r.stderr
+    data = json.loads(r.stdout)[0]
+    assert data["type"] == "primitive" and data["fit_max_error"] < 1e-3
+    table = dict((row["volume_fraction"], row["level"]) for row in data["table"])
+    assert table[0.5] == pytest.approx(0.8731, abs=2e-3)  # the seed: 0.873
+    assert table[0.6] is None  # beyond the connected range of the P sheet (VF < 0.5735)
+    rows = csv_path.read_text().splitlines()
+    assert rows[0] == "volume_fraction,c_primitive" and len(rows) == 10
+    assert png_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_help_names_units_and_defaults():
+    r = run("stl", "--help")
+    assert r.returncode == 0 and "mm" in r.stdout and "default 1" in r.stdout
+
+
+def test_types_lists_ranges():
+    r = run("types")
+    assert r.returncode == 0 and "I-WP" in r.stdout and "< porosity <" in r.stdout

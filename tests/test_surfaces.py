@@ -1,0 +1,90 @@
+"""The surface library: Table 3.1 forms, exact gradients, aliases and the safe parser."""
+
+import numpy as np
+import pytest
+
+from tpms_cad.errors import InputError
+from tpms_cad.surfaces import SURFACE_NAMES, TWO_PI, get_surface
+
+rng = np.random.default_rng(1)
+PTS = rng.uniform(0, TWO_PI, size=(200, 3))
+
+
+@pytest.mark.parametrize("name", SURFACE_NAMES)
+def test_gradient_matches_central_differences(name):
+    s = get_surface(name)
+    g = s.gradient(*PTS.T)
+    h = 1e-6
+    for axis in range(3):
+        d = np.zeros(3)
+        d[axis] = h
+        fd = (s.value(*(PTS + d).T) - s.value(*(PTS - d).T)) / (2 * h)
+        assert np.max(np.abs(fd - g[:, axis])) < 1e-7
+
+
+@pytest.mark.parametrize("name", SURFACE_NAMES)
+def test_hessian_matches_gradient_differences(name):
+    s = get_surface(name)
+    hess = s.hessian(*PTS.T)
+    h = 1e-6
+    for axis in range(3):
+        d = np.zeros(3)
+        d[axis] = h
+        fd = (s.gradient(*(PTS + d).T) - s.gradient(*(PTS - d).T)) / (2 * h)
+        assert np.max(np.abs(fd - hess[:, :, axis])) < 1e-6
+
+
+def test_table_3_1_values_at_known_points():
+    origin = (np.zeros(1),) * 3
+    assert get_surface("P").value(*origin)[0] == pytest.approx(3.0)
+    assert get_surface("G").value(*origin)[0] == pytest.approx(0.0)
+    assert get_surface("D").value(*origin)[0] == pytest.approx(1.0)
+    # Table 3.1 I-WP: 2*3 - 3 = 3 at the origin; Eq. 3.5's cos^2 form would give 0 there
+    assert get_surface("I-WP").value(*origin)[0] == pytest.approx(3.0)
+    assert get_surface("F-RD").value(*origin)[0] == pytest.approx(4.0 - 3.0)
+    assert get_surface("L").value(*origin)[0] == pytest.approx(-1.5 + 0.15)
+
+
+def test_world_coordinates_scale_with_cell_size():
+    s = get_surface("gyroid")
+    p = np.array([[0.3, 0.1, 0.7]])
+    assert s.field(p * 2.5, 2.5)[0] == pytest.approx(s.field(p, 1.0)[0])
+    # chain rule: d/dx at cell size L is (2 pi / L) d/dX
+    assert np.allclose(s.field_gradient(p * 2.5, 2.5), s.field_gradient(p, 1.0) / 2.5)
+
+
+@pytest.mark.parametrize("alias,name", [("p", "primitive"), ("G", "gyroid"), ("d", "diamond"),
+                                        ("I-WP", "iwp"), ("iwp", "iwp"), ("F-RD", "frd"), ("l", "lidinoid"),
+                                        ("Gyroid", "gyroid")])
+def test_aliases_case_insensitive(alias, name):
+    assert get_surface(alias).name == name
+
+
+def test_unknown_type_message_lists_valid_types():
+    with pytest.raises(InputError, match="valid types: primitive"):
+        get_surface("schwarz-q")
+
+
+def test_custom_equation_equals_builtin():
+    s = get_surface(equation="cos(X)+cos(Y)+cos(Z)")
+    assert np.allclose(s.value(*PTS.T), get_surface("P").value(*PTS.T))
+    assert np.allclose(s.gradient(*PTS.T), get_surface("P").gradient(*PTS.T))
+    caret = get_surface(equation="cos(X)^2 + sin(y)")  # ^ as power, lower case as phases
+    assert np.allclose(caret.value(*PTS.T), np.cos(PTS[:, 0]) ** 2 + np.sin(PTS[:, 1]))
+
+
+@pytest.mark.parametrize("text,message", [
+    ("__import__('os').system('true')", "unknown function"),
+    ("cos(X).real", "not allowed"),
+    ("(lambda: 1)()", "unknown function"),
+    ("cos(X", "not a valid expression"),
+    ("cos(X) + q", "unknown name 'q'"),
+    ("X + Y", "periodic"),
+    ("cos(X/2)", "periodic"),
+    ("sin(X)**2 + cos(X)**2", "constant"),
+    ("", "empty"),
+    ("3", "at least one of X, Y, Z"),
+])
+def test_malformed_equations_are_refused(text, message):
+    with pytest.raises(InputError, match=message):
+        get_surface(equation=text)

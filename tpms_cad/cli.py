@@ -1,0 +1,231 @@
+"""The tpms-cad command line: a thin layer over the Python API.
+
+Exit status: 0 success, 2 bad input (one line naming the valid range), 1 a result that
+failed its own checks (not written unless --force). No output file is ever half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Callable, Sequence
+
+from . import __version__
+from .errors import InputError, ValidationError
+from .fileio import check_writable
+from .progress import Progress
+from .surfaces import BUILTIN_SURFACES, SURFACE_NAMES
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("structure")
+    g.add_argument("--type", "-t", help=f"surface type: {', '.join(SURFACE_NAMES)} "
+                   "(or P, G, D, I-WP, F-RD, L; case-insensitive)")
+    g.add_argument("--equation", help="your own level-set function of X, Y, Z (X = 2*pi*x/L), "
+                   "2*pi-periodic, e.g. 'cos(X)+cos(Y)+cos(Z)'")
+    g.add_argument("--network", default="sheet", choices=["sheet", "solid"],
+                   help="sheet: -c <= F <= c (default); solid: F <= c")
+    lv = g.add_mutually_exclusive_group()
+    lv.add_argument("--porosity", type=float, help="void fraction, 0..1 (the level c is solved for it)")
+    lv.add_argument("--level", type=float, help="level constant c instead of --porosity")
+    g.add_argument("--cell-size", type=float, default=1.0, help="cell edge length in mm (default 1)")
+    g.add_argument("--cells", type=int, nargs="+", default=None, metavar="N",
+                   help="cells per axis: N or NX NY NZ (default 1)")
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+
+
+def _spec_from(args: argparse.Namespace, default_cells: int = 1):
+    from .spec import make_spec
+
+    if args.type is None and args.equation is None:
+        raise InputError(f"--type is required (one of {', '.join(SURFACE_NAMES)}) or give --equation")
+    if args.porosity is None and args.level is None:
+        raise InputError("give --porosity (0..1) or --level")
+    return make_spec(
+        args.type, equation=args.equation, network=args.network, porosity=args.porosity,
+        level=args.level, cell_size=args.cell_size,
+        cells=tuple(args.cells) if args.cells else default_cells,
+        tolerance=getattr(args, "tolerance", None),
+    )
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    if not getattr(args, "json", False):
+        print(text)
+
+
+# --- stl ------------------------------------------------------------------------------------
+def _cmd_stl(args: argparse.Namespace) -> int:
+    from .mesh import capped_mesh, write_stl
+    from .meshopt import optimize_mesh, triangle_quality
+
+    check_writable(args.output, (".stl",))
+    if not 8 <= args.resolution <= 400:
+        raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {args.resolution}")
+    progress = Progress(False if args.quiet else None)
+    t0 = time.perf_counter()
+    spec = _spec_from(args)
+    result = capped_mesh(spec, args.resolution, keep_fragments=args.keep_fragments, progress=progress)
+    mesh = result.mesh
+    report = {"spec": spec.describe(), "notes": list(result.notes)}
+    report["quality_before"] = triangle_quality(mesh).as_dict()
+    if args.optimize:
+        progress.step("repair and isotropic remeshing (pymeshlab)")
+        h = spec.cell_size / args.resolution
+        mesh = optimize_mesh(mesh, edge_length=1.2 * h, max_deviation=spec.tolerance)
+        report["quality_after"] = triangle_quality(mesh).as_dict()
+    target = spec.volume_fraction * spec.box_volume
+    report.update(
+        triangles=len(mesh.faces), watertight=bool(mesh.is_watertight),
+        winding_consistent=bool(mesh.is_winding_consistent), bodies=len(mesh.split(only_watertight=False)),
+        volume=float(mesh.volume), target_volume=target, volume_error=float(mesh.volume / target - 1.0),
+        seconds=time.perf_counter() - t0,
+    )
+    failed = [k for k in ("watertight", "winding_consistent") if not report[k]]
+    if mesh.volume <= 0:
+        failed.append("positive volume")
+    if failed and not args.force:
+        raise ValidationError(f"mesh failed its checks ({', '.join(failed)}); nothing written (--force writes it)")
+    write_stl(mesh, args.output, ascii=args.ascii)
+    report["output"] = args.output
+    if failed:
+        report["flagged"] = failed
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"wrote {args.output}: {report['triangles']} triangles, "
+              f"{'watertight' if report['watertight'] else 'NOT watertight'}, {report['bodies']} body(ies)")
+        print(f"  {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity {spec.porosity:.4f}")
+        print(f"  volume {mesh.volume:.6g} mm^3 (target {target:.6g}, {100 * report['volume_error']:+.3f} %)")
+        q = report["quality_before"]
+        print(f"  triangles: min angle {q['min_angle']:.2f} deg, max aspect {q['max_aspect']:.3g}"
+              + ("" if not args.optimize else
+                 f" -> after --optimize: min angle {report['quality_after']['min_angle']:.2f} deg, "
+                 f"max aspect {report['quality_after']['max_aspect']:.3g}"))
+        for note in report["notes"]:
+            print(f"  note: {note}")
+        if failed:
+            print(f"  FLAGGED: written with --force although it failed: {', '.join(failed)}")
+    return 0
+
+
+# --- calibrate ------------------------------------------------------------------------------
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibrate import calibrate, plot_curves, table_csv, table_text
+    from .fileio import atomic_output
+    from .surfaces import get_surface
+
+    for out, suffix in ((args.csv, ".csv"), (args.plot, ".png")):
+        if out:
+            check_writable(out, (suffix,))
+    surfaces = [get_surface(t) for t in (args.type or ["iwp", "diamond", "primitive", "gyroid"])]
+    progress = Progress(False if args.quiet else None)
+    cals = []
+    with progress.bar("calibrating", total=len(surfaces)) as bar:
+        for s in surfaces:
+            cals.append(calibrate(s, args.network))
+            bar.update()
+    if args.csv:
+        with atomic_output(args.csv, "w") as fh:
+            fh.write(table_csv(cals))
+    if args.plot:
+        plot_curves(cals, args.plot)
+    if args.json:
+        print(json.dumps([{
+            "type": c.surface.name, "network": c.network,
+            "table": [{"volume_fraction": vf, "level": lv} for vf, lv in zip(c.fractions, c.levels)],
+            "polynomial_c_of_vf": c.coefficients, "fit_max_error": c.fit_max_error,
+            "valid_volume_fraction": list(c.fraction_range), "valid_level": list(c.level_range),
+        } for c in cals], indent=2))
+    else:
+        print(f"{args.network} network: level constant c per volume fraction (— = outside the valid range)")
+        print(table_text(cals))
+        for out in (args.csv, args.plot):
+            if out:
+                print(f"wrote {out}")
+    return 0
+
+
+# --- types ----------------------------------------------------------------------------------
+def _cmd_types(args: argparse.Namespace) -> int:
+    from .spec import level_range, porosity_range
+
+    for s in BUILTIN_SURFACES.values():
+        print(f"{s.name:10} {s.label:5} F = {s.expression}")
+        for net in ("sheet", "solid"):
+            lo, hi = porosity_range(s, net)
+            r = level_range(s, net)
+            print(f"{'':17}{net:6}: {r.low:.4f} < c < {r.high:.4f},  {lo:.4f} < porosity < {hi:.4f}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="tpms-cad", description="TPMS lattices as solid CAD (STEP) and watertight STL. "
+                     "Lengths are in millimetres.")
+    parser.add_argument("--version", action="version", version=f"tpms-cad {__version__}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+
+    p = sub.add_parser("stl", help="capped, watertight STL for printing (marching cubes)",
+                       description="Capped, watertight STL of a TPMS cell or lattice (the seed's 3.4.5 path).")
+    _add_spec_arguments(p)
+    p.add_argument("--resolution", type=int, default=48, help="samples per cell edge (8..400, default 48)")
+    p.add_argument("--ascii", action="store_true", help="ASCII STL (default binary)")
+    p.add_argument("--optimize", action="store_true",
+                   help="repair and isotropic remeshing with pymeshlab (seed 3.6); reports triangle quality")
+    p.add_argument("--keep-fragments", action="store_true", help="keep tiny pieces cut off at the cell corners")
+    p.add_argument("--force", action="store_true", help="write even if the mesh fails its checks (flagged)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("-o", "--output", required=True, help="output .stl file")
+    _add_common(p)
+    p.set_defaults(func=_cmd_stl, tolerance=None)
+
+    p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
+                       description="The seed's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "
+                       "with its max error, a CSV and a PNG plot of VF against c (Fig. 3.9).")
+    p.add_argument("--type", "-t", nargs="+", help="types (default: iwp diamond primitive gyroid)")
+    p.add_argument("--network", default="sheet", choices=["sheet", "solid"])
+    p.add_argument("--csv", help="write the table as CSV")
+    p.add_argument("--plot", help="write VF against c as PNG")
+    p.add_argument("--json", action="store_true", help="print as JSON")
+    _add_common(p)
+    p.set_defaults(func=_cmd_calibrate)
+
+    p = sub.add_parser("types", help="the surface types, their equations and valid ranges")
+    p.set_defaults(func=_cmd_types)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    func: Callable[[argparse.Namespace], int] = args.func
+    try:
+        return func(args)
+    except InputError as exc:
+        print(f"tpms-cad {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ValidationError as exc:
+        print(f"tpms-cad {args.command}: failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("tpms-cad: interrupted; nothing written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,159 @@
+"""The TPMS level-set functions of the seed's Table 3.1, with exact derivatives.
+
+Every surface is a function F of the phases X = 2*pi*x/L, Y = 2*pi*y/L, Z = 2*pi*z/L,
+2*pi-periodic in each. Built-in types and user equations go through the same path:
+a sympy expression, differentiated exactly, lambdified to vectorised numpy.
+
+I-WP uses the Table 3.1 form 2(cXcY+cYcZ+cZcX) - (c2X+c2Y+c2Z). The seed's Eq. 3.5 writes
+cos^2 where Table 3.1 has cos 2X; that form differs by a constant shift and puts level 0 at
+the function's maximum, so only the Table 3.1 form matches the level constants of Table 3.2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Callable
+
+import numpy as np
+import sympy as sp
+
+from .errors import InputError
+from .expression import PHASE_SYMBOLS, parse_equation
+
+TWO_PI = 2.0 * np.pi
+
+# name, label, aliases, Table 3.1 expression
+_BUILTIN = [
+    ("primitive", "P", ("p", "schwarz-p", "schwarz_p"), "cos(X) + cos(Y) + cos(Z)"),
+    ("gyroid", "G", ("g",), "sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)"),
+    ("diamond", "D", ("d", "schwarz-d", "schwarz_d"), "cos(X)*cos(Y)*cos(Z) - sin(X)*sin(Y)*sin(Z)"),
+    ("iwp", "I-WP", ("i-wp", "i_wp", "iw-p"),
+     "2*(cos(X)*cos(Y) + cos(Y)*cos(Z) + cos(Z)*cos(X)) - (cos(2*X) + cos(2*Y) + cos(2*Z))"),
+    ("frd", "F-RD", ("f-rd", "f_rd"),
+     "4*cos(X)*cos(Y)*cos(Z) - (cos(2*X)*cos(2*Y) + cos(2*X)*cos(2*Z) + cos(2*Y)*cos(2*Z))"),
+    ("lidinoid", "L", ("l",),
+     "0.5*(sin(2*X)*cos(Y)*sin(Z) + sin(2*Y)*cos(Z)*sin(X) + sin(2*Z)*cos(X)*sin(Y))"
+     " - 0.5*(cos(2*X)*cos(2*Y) + cos(2*Y)*cos(2*Z) + cos(2*Z)*cos(2*X)) + 0.15"),
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """A periodic level-set function F(X, Y, Z) and its exact derivatives (in phase units)."""
+
+    name: str
+    label: str
+    expression: str
+    aliases: tuple[str, ...] = field(default=())
+
+    @cached_property
+    def _sympy(self) -> sp.Expr:
+        return parse_equation(self.expression)
+
+    @cached_property
+    def _value_fn(self) -> Callable:
+        return sp.lambdify(PHASE_SYMBOLS, self._sympy, "numpy", cse=True)
+
+    @cached_property
+    def _gradient_fn(self) -> Callable:
+        grad = [sp.diff(self._sympy, s) for s in PHASE_SYMBOLS]
+        return sp.lambdify(PHASE_SYMBOLS, grad, "numpy", cse=True)
+
+    @cached_property
+    def _hessian_fn(self) -> Callable:
+        hess = [[sp.diff(self._sympy, a, b) for b in PHASE_SYMBOLS] for a in PHASE_SYMBOLS]
+        return sp.lambdify(PHASE_SYMBOLS, hess, "numpy", cse=True)
+
+    def __hash__(self) -> int:
+        return hash(self.expression)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Surface) and other.expression == self.expression
+
+    # --- phase coordinates (X = 2*pi*x/L) -------------------------------------------------
+    def value(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """F at phases (broadcast arrays)."""
+        out = self._value_fn(X, Y, Z)
+        return np.broadcast_to(np.asarray(out, dtype=float), np.broadcast(X, Y, Z).shape)
+
+    def gradient(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """dF/d(X, Y, Z), stacked on the last axis."""
+        shape = np.broadcast(X, Y, Z).shape
+        parts = self._gradient_fn(X, Y, Z)
+        return np.stack([np.broadcast_to(np.asarray(p, dtype=float), shape) for p in parts], axis=-1)
+
+    def hessian(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """Second derivatives in phase units, shape (..., 3, 3)."""
+        shape = np.broadcast(X, Y, Z).shape
+        rows = self._hessian_fn(X, Y, Z)
+        return np.stack(
+            [np.stack([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in row], axis=-1) for row in rows],
+            axis=-2,
+        )
+
+    # --- world coordinates (mm) ------------------------------------------------------------
+    def field(self, points: np.ndarray, cell_size: float = 1.0) -> np.ndarray:
+        """F at points (..., 3) in mm, for a cubic cell of edge cell_size."""
+        p = np.asarray(points, dtype=float) * (TWO_PI / cell_size)
+        return self.value(p[..., 0], p[..., 1], p[..., 2])
+
+    def field_gradient(self, points: np.ndarray, cell_size: float = 1.0) -> np.ndarray:
+        """grad F with respect to x, y, z in mm (chain rule through X = 2*pi*x/L)."""
+        k = TWO_PI / cell_size
+        p = np.asarray(points, dtype=float) * k
+        return self.gradient(p[..., 0], p[..., 1], p[..., 2]) * k
+
+
+BUILTIN_SURFACES: dict[str, Surface] = {
+    name: Surface(name=name, label=label, expression=expr, aliases=aliases)
+    for name, label, aliases, expr in _BUILTIN
+}
+SURFACE_NAMES = tuple(BUILTIN_SURFACES)
+
+
+def _lookup_table() -> dict[str, Surface]:
+    table: dict[str, Surface] = {}
+    for surf in BUILTIN_SURFACES.values():
+        for key in (surf.name, surf.label, *surf.aliases):
+            table[key.lower()] = surf
+    return table
+
+
+_LOOKUP = _lookup_table()
+
+
+def get_surface(type_name: str | None = None, equation: str | None = None) -> Surface:
+    """The surface for a type name (case-insensitive, aliases P, G, D, I-WP, F-RD, L) or equation."""
+    if equation is not None:
+        if type_name not in (None, "custom"):
+            raise InputError("give either --type or --equation, not both")
+        return custom_surface(equation)
+    if type_name is None:
+        raise InputError(f"--type is required (one of {', '.join(SURFACE_NAMES)})")
+    surf = _LOOKUP.get(str(type_name).strip().lower())
+    if surf is None:
+        choices = ", ".join(f"{s.name} ({s.label})" for s in BUILTIN_SURFACES.values())
+        raise InputError(f"unknown --type '{type_name}'; valid types: {choices}")
+    return surf
+
+
+def custom_surface(equation: str) -> Surface:
+    """A user surface; refused unless it is 2*pi-periodic in X, Y and Z and finite."""
+    surf = Surface(name="custom", label="custom", expression=equation.strip())
+    surf._sympy  # parse now so syntax errors surface before any work
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(0.0, TWO_PI, size=(64, 3))
+    base = surf.value(pts[:, 0], pts[:, 1], pts[:, 2])
+    if not np.all(np.isfinite(base)):
+        raise InputError("--equation is not finite everywhere in the cell (division by zero or sqrt of a negative?)")
+    scale = max(1.0, float(np.max(np.abs(base))))
+    for axis in range(3):
+        shifted = pts.copy()
+        shifted[:, axis] += TWO_PI
+        moved = surf.value(shifted[:, 0], shifted[:, 1], shifted[:, 2])
+        if np.max(np.abs(moved - base)) > 1e-9 * scale:
+            raise InputError(f"--equation must be 2*pi-periodic in X, Y and Z (it is not in {'XYZ'[axis]})")
+    if np.ptp(base) < 1e-12:
+        raise InputError("--equation is constant; it defines no surface")
+    return surf
