@@ -93,3 +93,29 @@ def test_help_names_units_and_defaults():
 def test_types_lists_ranges():
     r = run("types")
     assert r.returncode == 0 and "I-WP" in r.stdout and "< porosity <" in r.stdout
+
+
+def test_unitcell_command_writes_step_and_report(tmp_path):
+    out, rep = tmp_path / "cell.step", tmp_path / "cell.json"
+    r = run("unitcell", "--type", "primitive", "--porosity", "0.6", "-o", str(out), "--report", str(rep))
+    assert r.returncode == 0, r.stderr
+    report = json.loads(rep.read_text())
+    assert report["valid"] and report["free_edges"] == 0 and report["solids"] == 1
+    assert report["step_bytes"] == out.stat().st_size
+    assert abs(report["volume_fraction"] - 0.4) < 0.002
+    assert report["deviation_max_mm"] <= 1e-3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cell.json", "cell.step"]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["unitcell", "--type", "P", "--porosity", "0.2"], "< porosity <"),
+    (["unitcell", "--type", "P", "--porosity", "0.6", "--tolerance", "0"], "--tolerance must be from"),
+    (["unitcell", "--type", "P", "--porosity", "0.6", "--cells", "2"], "use 'tpms-cad lattice"),
+    (["lattice", "--type", "P", "--porosity", "0.6", "--cells", "2", "3"], "one number or three"),
+    (["lattice", "--type", "P", "--porosity", "0.6", "--cells", "0"], "from 1 to 50"),
+])
+def test_brep_bad_input(args, message, tmp_path):
+    out = tmp_path / "x.step"
+    r = run(*args, "-o", str(out))
+    assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []

@@ -1,3 +1,23 @@
-"""tpms-cad: triply periodic minimal surface lattices as CAD solids and printable meshes."""
+"""tpms-cad: triply periodic minimal surface lattices as CAD solids and printable meshes.
+
+    import tpms_cad
+    cell = tpms_cad.unit_cell("diamond", porosity=0.6)        # build123d Solid
+    tpms_cad.export_step(cell, "cell.step")
+"""
 
 __version__ = "0.1.0"
+
+_LAZY = {
+    "unit_cell": "api", "lattice": "api", "build_brep": "api",
+    "export_step": "export", "make_spec": "spec",
+}
+__all__ = ["__version__", *_LAZY]
+
+
+def __getattr__(name: str):
+    """Import OCC-heavy modules on first use, so `tpms-cad stl` starts fast."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'tpms_cad' has no attribute '{name}'")

@@ -121,6 +121,58 @@ def _cmd_stl(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- unitcell / lattice ------------------------------------------------------------------------
+def _cmd_brep(args: argparse.Namespace) -> int:
+    from .api import build_brep
+    from .export import export_step
+    from .fileio import atomic_output
+
+    check_writable(args.output, (".step", ".stp"))
+    if args.report:
+        check_writable(args.report, (".json",))
+    progress = Progress(False if args.quiet else None)
+    spec = _spec_from(args, default_cells=2 if args.command == "lattice" else 1)
+    if args.command == "unitcell" and spec.cells != (1, 1, 1):
+        raise InputError("unitcell builds one cell; use 'tpms-cad lattice --cells N' for more")
+    result = build_brep(spec, keep_fragments=args.keep_fragments, progress=progress)
+    report = result.report()
+    failed = report["failures"]
+    if failed and not args.force:
+        raise ValidationError(f"the B-rep failed its checks ({'; '.join(failed)}); nothing written "
+                              "(--force writes it, flagged)")
+    name = f"tpms {spec.surface.name} {spec.network} {'x'.join(map(str, spec.cells))}"
+    params = spec.describe()
+    if failed:
+        params["FLAGGED"] = "; ".join(failed)
+    t0 = time.perf_counter()
+    size = export_step(result.shape, args.output, params, name=name, write_pcurves=not args.no_pcurves)
+    report["seconds"]["step_write"] = time.perf_counter() - t0
+    report["step_bytes"] = size
+    report["output"] = args.output
+    if args.report:
+        with atomic_output(args.report, "w") as fh:
+            json.dump(report, fh, indent=2)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        kinds = ", ".join(f"{v} {k}" for k, v in report["faces_by_kind"].items())
+        print(f"wrote {args.output}: {report['solids']} solid(s), {report['faces']} faces ({kinds}), "
+              f"{size / 1e6:.2f} MB")
+        print(f"  {spec.network} {spec.surface.name}, {'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm, "
+              f"level c = {spec.level:.6f}")
+        print(f"  valid: {report['valid']}, free edges: {report['free_edges']}, volume fraction "
+              f"{report['volume_fraction']:.5f} (target {spec.volume_fraction:.5f})")
+        print(f"  max deviation {report['deviation_max_mm']:.2e} mm (tolerance {spec.tolerance:.2e}), "
+              f"rms {report['deviation_rms_mm']:.2e} mm over {report['deviation_points']} points")
+        if report["dropped_fragments"]:
+            print(f"  note: dropped {report['dropped_fragments']} corner fragment(s) of together "
+                  f"{report['dropped_fragment_volume_mm3']:.3g} mm^3 (--keep-fragments keeps them)")
+        print(f"  time {report['seconds']['total']:.1f} s")
+        if failed:
+            print(f"  FLAGGED: written with --force although it failed: {'; '.join(failed)}")
+    return 0
+
+
 # --- calibrate ------------------------------------------------------------------------------
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import calibrate, plot_curves, table_csv, table_text
@@ -190,6 +242,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="output .stl file")
     _add_common(p)
     p.set_defaults(func=_cmd_stl, tolerance=None)
+
+    for name, what in (("unitcell", "one cell"), ("lattice", "an N x N x N lattice (default 2)")):
+        p = sub.add_parser(name, help=f"solid STEP of {what}: B-spline faces, planar caps",
+                           description=f"A closed, valid solid STEP of {what}: B-spline faces fitted to the "
+                           "level surfaces, planar caps on the box, shared edges (no free edges).")
+        _add_spec_arguments(p)
+        p.add_argument("--tolerance", type=float, default=None,
+                       help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
+        p.add_argument("--keep-fragments", action="store_true",
+                       help="keep tiny corner pieces as extra solids (default: drop and report)")
+        p.add_argument("--no-pcurves", action="store_true", help="leave 2-D parameter curves out of the STEP")
+        p.add_argument("--report", help="write the measurements as JSON")
+        p.add_argument("--json", action="store_true", help="print the report as JSON")
+        p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")
+        p.add_argument("-o", "--output", required=True, help="output .step file")
+        _add_common(p)
+        p.set_defaults(func=_cmd_brep)
 
     p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
                        description="The seed's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "

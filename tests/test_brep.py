@@ -1,0 +1,95 @@
+"""B-rep solids: valid, closed, the right volume, on the level sets, re-readable, reproducible.
+
+The default run covers every type at one porosity as a unit cell plus a 2x2x2 gyroid; the
+seed's whole grid (P, G, D, I-WP x porosity 0.5 / 0.7 / 0.9 x unit cell / 2x2x2) is marked
+slow and runs in CI with the rest.
+"""
+
+import pytest
+from build123d import import_step
+
+from tpms_cad import build_brep, export_step, make_spec
+from tpms_cad.export import read_step_parameters
+from tpms_cad.verify import check_brep, volume
+
+FAST = [("primitive", 0.7, 1), ("gyroid", 0.7, 1), ("diamond", 0.7, 1), ("iwp", 0.7, 1), ("gyroid", 0.7, 2)]
+GRID = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0.5, 0.7, 0.9) for n in (1, 2)]
+SLOW = [case for case in GRID if case not in FAST]
+
+
+def _check_case(name, porosity, cells, tmp_path):
+    spec = make_spec(name, porosity=porosity, cells=cells)
+    result = build_brep(spec)
+    c = result.check
+    assert c.valid, result.report()
+    assert c.solids == 1 and c.shells == 1  # a sheet is one piece (corner fragments dropped, reported)
+    assert c.free_edges == 0
+    assert c.volume > 0
+    assert abs(result.volume_fraction - spec.volume_fraction) <= 0.002
+    assert c.deviation_max is not None and c.deviation_max <= spec.tolerance
+    assert c.deviation_points > 1000
+    assert c.max_edge_tolerance <= spec.tolerance
+    assert c.faces_by_kind.get("bsplinesurface", 0) > 0 and c.faces_by_kind.get("plane", 0) > 0
+    assert set(c.faces_by_kind) == {"bsplinesurface", "plane"}
+    path = tmp_path / "out.step"
+    size = export_step(result.shape, path, spec.describe(), name="cell")
+    assert size == path.stat().st_size > 0
+    again = import_step(str(path))
+    rc = check_brep(again.wrapped)
+    assert rc.valid and rc.solids == 1 and rc.free_edges == 0
+    assert abs(volume(again.wrapped) / c.volume - 1) < 1e-6
+    params = read_step_parameters(path)
+    assert params["surface"] == name and float(params["porosity"]) == pytest.approx(porosity)
+    assert float(params["level"]) == pytest.approx(spec.level, rel=1e-9)
+    return result
+
+
+@pytest.mark.parametrize("name,porosity,cells", FAST)
+def test_brep_fast(name, porosity, cells, tmp_path):
+    _check_case(name, porosity, cells, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,porosity,cells", SLOW)
+def test_brep_seed_grid(name, porosity, cells, tmp_path):
+    _check_case(name, porosity, cells, tmp_path)
+
+
+def test_lattice_reuses_the_cell_and_caps_only_the_outside():
+    one = build_brep(make_spec("primitive", porosity=0.6, cells=1))
+    two = build_brep(make_spec("primitive", porosity=0.6, cells=2))
+    k1, k2 = one.check.faces_by_kind, two.check.faces_by_kind
+    assert k2["bsplinesurface"] == 8 * k1["bsplinesurface"]  # every cell's charts, no more
+    assert k2["plane"] == 4 * k1["plane"]  # caps on the outer boundary only (area grows 4x)
+    assert two.check.volume == pytest.approx(8 * one.check.volume, rel=1e-6)
+
+
+def test_same_inputs_give_byte_identical_step(tmp_path):
+    spec = make_spec("gyroid", porosity=0.8)
+    paths = []
+    for k in range(2):
+        p = tmp_path / f"{k}.step"
+        export_step(build_brep(spec).shape, p, spec.describe())
+        paths.append(p)
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+def test_gyroid_fragments_are_dropped_and_reported_or_kept():
+    spec = make_spec("gyroid", porosity=0.5)
+    dropped = build_brep(spec)
+    assert len(dropped.dropped_fragments) == 2
+    assert all(v < 1e-3 * dropped.check.volume for v in dropped.dropped_fragments)
+    kept = build_brep(spec, keep_fragments=True)
+    assert kept.check.solids == 3 and kept.check.valid
+    assert kept.check.volume == pytest.approx(dropped.check.volume + sum(dropped.dropped_fragments), rel=1e-6)
+
+
+def test_public_api_returns_build123d_solids():
+    import tpms_cad
+    from build123d import Solid
+
+    cell = tpms_cad.unit_cell("P", porosity=0.7, cell_size=2.0)
+    assert isinstance(cell, Solid) and cell.is_valid
+    assert cell.volume == pytest.approx(0.3 * 8.0, abs=0.002 * 8.0)
+    bb = cell.bounding_box()
+    assert bb.min.X == pytest.approx(0, abs=1e-5) and bb.max.X == pytest.approx(2.0, abs=1e-5)  # box + tolerance

@@ -1,0 +1,136 @@
+"""Python entry points: TPMS unit cells and lattices as build123d solids.
+
+    import tpms_cad
+    cell = tpms_cad.unit_cell("diamond", porosity=0.6)           # build123d Solid
+    grid = tpms_cad.lattice("gyroid", porosity=0.7, cells=2)     # 2x2x2
+    tpms_cad.export_step(grid, "lattice.step")
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from build123d import Compound, Solid
+
+from .brep.assemble import as_compound, assemble_lattice
+from .brep.cells import build_skeleton
+from .errors import ValidationError
+from .progress import Progress
+from .spec import LatticeSpec, make_spec
+from .verify import BrepCheck, check_brep
+
+HEIGHT_GRIDS = (14, 20, 28, 40)  # height-field samples per chart side, tried in turn
+
+
+@dataclass
+class BrepResult:
+    """The body and everything measured about it."""
+
+    spec: LatticeSpec
+    shape: Solid | Compound
+    check: BrepCheck
+    dropped_fragments: list[float] = field(default_factory=list)
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+    boxes_per_cell: int = 0
+    height_grid: int = 0
+
+    @property
+    def volume_fraction(self) -> float:
+        return self.check.volume / self.spec.box_volume
+
+    def failures(self) -> list[str]:
+        """What failed the product's own checks (empty when the body is good)."""
+        c, s = self.check, self.spec
+        out = []
+        if not c.valid:
+            out.append("BRepCheck invalid")
+        if c.free_edges:
+            out.append(f"{c.free_edges} free edges")
+        if c.volume <= 0:
+            out.append("non-positive volume")
+        if abs(self.volume_fraction - s.volume_fraction) > 0.002:
+            out.append(f"volume fraction {self.volume_fraction:.4f} vs target {s.volume_fraction:.4f}")
+        if c.deviation_max is not None and c.deviation_max > s.tolerance:
+            out.append(f"deviation {c.deviation_max:.3g} mm > tolerance {s.tolerance:.3g} mm")
+        if c.max_edge_tolerance > s.tolerance:
+            out.append(f"edge tolerance {c.max_edge_tolerance:.3g} mm > tolerance {s.tolerance:.3g} mm")
+        return out
+
+    def report(self) -> dict:
+        c = self.check
+        return {
+            "parameters": self.spec.describe(),
+            "faces": c.faces, "faces_by_kind": c.faces_by_kind,
+            "solids": c.solids, "shells": c.shells, "free_edges": c.free_edges, "valid": c.valid,
+            "volume_mm3": c.volume, "volume_fraction": self.volume_fraction,
+            "volume_fraction_target": self.spec.volume_fraction,
+            "deviation_max_mm": c.deviation_max, "deviation_rms_mm": c.deviation_rms,
+            "deviation_max_over_cell": None if c.deviation_max is None else c.deviation_max / self.spec.cell_size,
+            "deviation_points": c.deviation_points,
+            "smallest_face_area_mm2": c.smallest_face_area,
+            "max_edge_tolerance_mm": c.max_edge_tolerance, "max_vertex_tolerance_mm": c.max_vertex_tolerance,
+            "dropped_fragments": len(self.dropped_fragments),
+            "dropped_fragment_volume_mm3": sum(self.dropped_fragments),
+            "boxes_per_cell": self.boxes_per_cell, "height_grid": self.height_grid,
+            "seconds": self.stage_seconds, "failures": self.failures(),
+        }
+
+
+def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | None = None,
+               progress: Progress | None = None) -> BrepResult:
+    """Fit, assemble and measure; refine the height grids until the deviation is in tolerance."""
+    progress = progress or Progress.quiet()
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    progress.step("cutting the cell into boxes, tracing curves")
+    sk = build_skeleton(spec, m=boxes)
+    times["skeleton"] = time.perf_counter() - t0
+    result = None
+    for grid in HEIGHT_GRIDS:
+        t1 = time.perf_counter()
+        asm, _ = assemble_lattice(sk, spec.cells, grid=grid, keep_fragments=keep_fragments, progress=progress)
+        solids = [Solid(s) for s in asm.solids]
+        shape = solids[0] if len(solids) == 1 else Compound(children=solids) if solids else None
+        if shape is None:
+            raise ValidationError("no solid was built")
+        times["assemble"] = times.get("assemble", 0.0) + time.perf_counter() - t1
+        t2 = time.perf_counter()
+        progress.step("checking validity and deviation")
+        check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
+                           spec.surface, spec.cell_size, sk.levels)
+        times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
+        result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, grid)
+        if (check.deviation_max is None or check.deviation_max <= spec.tolerance) and \
+                check.max_edge_tolerance <= spec.tolerance:
+            break
+        progress.step(f"deviation {check.deviation_max:.2e} mm over tolerance; refining the fit")
+    times["total"] = time.perf_counter() - t0
+    return result  # type: ignore[return-value]
+
+
+def _build(type: str | None, cells, **kw) -> Solid | Compound:
+    keep = kw.pop("keep_fragments", False)
+    force = kw.pop("force", False)
+    spec = make_spec(type, cells=cells, **kw)
+    result = build_brep(spec, keep_fragments=keep)
+    if result.failures() and not force:
+        raise ValidationError("; ".join(result.failures()))
+    return result.shape
+
+
+def unit_cell(type: str | None = "gyroid", *, porosity: float | None = None, level: float | None = None,
+              network: str = "sheet", cell_size: float = 1.0, tolerance: float | None = None,
+              equation: str | None = None, keep_fragments: bool = False, force: bool = False) -> Solid | Compound:
+    """One TPMS cell as a closed B-rep solid of B-spline faces and planar caps (mm)."""
+    return _build(type, 1, porosity=porosity, level=level, network=network, cell_size=cell_size,
+                  tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force)
+
+
+def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 2, porosity: float | None = None,
+            level: float | None = None, network: str = "sheet", cell_size: float = 1.0,
+            tolerance: float | None = None, equation: str | None = None, keep_fragments: bool = False,
+            force: bool = False) -> Solid | Compound:
+    """An N x N x N (or NX x NY x NZ) lattice; the cell's fitted geometry is reused by translation."""
+    return _build(type, cells, porosity=porosity, level=level, network=network, cell_size=cell_size,
+                  tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force)

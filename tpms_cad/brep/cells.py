@@ -1,0 +1,500 @@
+"""The combinatorial skeleton of one periodic cell, cut into m x m x m boxes.
+
+Everything is read off one periodic lattice of samples of F (n = m * r per period), so the
+edge roots, the face contours and the box meshes all see the same signs and agree by
+construction: a root found on a box edge is exactly one end of one contour on each face
+that borders that edge. Nothing here touches OCC; geometry.py turns it into curves and
+surfaces, assemble.py into a B-rep.
+
+Indexing: a template edge is (axis, p, qb, qc): it runs along `axis` over interval p, at
+node indices qb, qc of the two other axes (in increasing axis order). A template face is
+(axis, q, pb, pc): the plane axis = q, rectangle pb, pc of the other two axes. All indices
+are taken mod m; a reference from a box or face to an element of the next cell carries an
+integer cell offset (ox, oy, oz).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.spatial import cKDTree
+from skimage.measure import find_contours, marching_cubes
+
+from ..errors import ValidationError
+from ..spec import LatticeSpec
+
+Offset = tuple[int, int, int]
+EdgeKey = tuple[int, int, int, int]
+FaceKey = tuple[int, int, int, int]
+
+
+def other_axes(axis: int) -> tuple[int, int]:
+    return tuple(a for a in range(3) if a != axis)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class VertexRef:
+    """Root `root` of F = levels[level] on a template edge, or a box corner (level = root = -1)."""
+
+    level: int
+    edge: tuple
+    root: int
+    offset: Offset
+
+    def shifted(self, by: Offset) -> "VertexRef":
+        return VertexRef(self.level, self.edge, self.root, tuple(a + b for a, b in zip(self.offset, by)))  # type: ignore
+
+
+@dataclass
+class Curve:
+    """A level curve on a template face between two roots, as refined points (template coords)."""
+
+    level: int
+    face: FaceKey
+    index: int
+    start: VertexRef
+    end: VertexRef
+    points: np.ndarray  # (k, 3), first/last = the exact roots
+
+
+@dataclass
+class Segment:
+    """A straight piece of a box edge inside the solid (bounds the caps)."""
+
+    edge: EdgeKey
+    index: int
+    start: VertexRef
+    end: VertexRef
+    points: np.ndarray  # (2, 3)
+
+
+@dataclass(frozen=True)
+class Use:
+    """One element (curve or segment) of a loop, with the cell offset it is used at."""
+
+    kind: str  # "curve" | "segment"
+    key: tuple  # ("curve", face, index) or ("segment", edge, index)
+    offset: Offset
+    reversed: bool
+
+
+@dataclass
+class Chart:
+    """One disk of a level surface inside a template box, bounded by one loop of curves."""
+
+    box: tuple[int, int, int]
+    level: int
+    loop: list[Use]
+    normal: np.ndarray  # mean outward normal (unit)
+    cone_deg: float
+    mesh_vertices: np.ndarray  # marching-cubes vertices of the chart (template coords)
+    mesh_normals: np.ndarray
+
+
+@dataclass
+class CapLoop:
+    """One region of the solid on a template outer face (axis, 0, pb, pc)."""
+
+    face: FaceKey
+    loop: list[Use]
+
+
+@dataclass
+class CellSkeleton:
+    spec: LatticeSpec
+    m: int
+    r: int
+    levels: list[float]
+    signs: list[float]  # outward normal = sign * grad F on each level
+    roots: dict[tuple[int, EdgeKey], list[float]] = field(default_factory=dict)  # (level, edge) -> coords
+    curves: dict[tuple, Curve] = field(default_factory=dict)  # ("curve", face, index)
+    segments: dict[tuple, Segment] = field(default_factory=dict)  # ("segment", edge, index)
+    charts: list[Chart] = field(default_factory=list)
+    caps: dict[FaceKey, list[CapLoop]] = field(default_factory=dict)
+    curves_on: dict[FaceKey, list[tuple]] = field(default_factory=dict)  # face -> curve keys
+    segments_on: dict[EdgeKey, list[Segment]] = field(default_factory=dict)
+
+    @property
+    def box_size(self) -> float:
+        return self.spec.cell_size / self.m
+
+
+def default_boxes(spec: LatticeSpec) -> int:
+    """Boxes per cell axis where every chart of the type is a disk and a height field."""
+    return {"primitive": 4, "gyroid": 4, "diamond": 8, "iwp": 8}.get(spec.surface.name, 8)
+
+
+def build_skeleton(spec: LatticeSpec, m: int | None = None, r: int = 24) -> CellSkeleton:
+    """Roots, face curves, box charts and cap loops of one cell (periodic template)."""
+    m = m or default_boxes(spec)
+    if spec.network == "sheet":
+        levels, signs = [-spec.level, spec.level], [-1.0, 1.0]
+    else:
+        levels, signs = [spec.level], [1.0]
+    sk = CellSkeleton(spec, m, r, levels, signs)
+    n = m * r
+    delta = spec.cell_size / n
+    g = np.arange(n) * delta
+    samples = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
+    _find_roots(sk, samples)
+    _trace_curves(sk, samples)
+    _find_charts(sk, samples)
+    _find_caps(sk)
+    return sk
+
+
+# --- roots on box edges -----------------------------------------------------------------------
+def _edge_samples(sk: CellSkeleton, samples: np.ndarray, edge: EdgeKey) -> np.ndarray:
+    axis, p, qb, qc = edge
+    b, c = other_axes(axis)
+    n = sk.m * sk.r
+    idx = [0, 0, 0]
+    idx[axis] = (p * sk.r + np.arange(sk.r + 1)) % n
+    idx[b] = np.full(sk.r + 1, qb * sk.r % n)
+    idx[c] = np.full(sk.r + 1, qc * sk.r % n)
+    return samples[idx[0], idx[1], idx[2]]
+
+
+def _point_on_edge(sk: CellSkeleton, edge: EdgeKey, coord: float) -> np.ndarray:
+    axis, p, qb, qc = edge
+    b, c = other_axes(axis)
+    pt = np.zeros(3)
+    pt[axis] = coord
+    pt[b] = qb * sk.box_size
+    pt[c] = qc * sk.box_size
+    return pt
+
+
+def all_edges(m: int):
+    for axis in range(3):
+        for p in range(m):
+            for qb in range(m):
+                for qc in range(m):
+                    yield (axis, p, qb, qc)
+
+
+def _find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
+    delta = sk.spec.cell_size / (sk.m * sk.r)
+    surf, L = sk.spec.surface, sk.spec.cell_size
+    for edge in all_edges(sk.m):
+        axis, p = edge[0], edge[1]
+        vals = _edge_samples(sk, samples, edge)
+        base = p * sk.box_size
+        for li, s in enumerate(sk.levels):
+            d = vals - s
+            cross = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
+            roots = []
+            for k in cross:
+                def f(t: float) -> float:
+                    return float(surf.field(_point_on_edge(sk, edge, t), L)) - s
+                roots.append(brentq(f, base + k * delta, base + (k + 1) * delta, xtol=1e-14 * L, rtol=1e-15))
+            sk.roots[(li, edge)] = roots
+
+
+def root_point(sk: CellSkeleton, v: VertexRef) -> np.ndarray:
+    """Position of a vertex (template coordinates plus its cell offset)."""
+    L = sk.spec.cell_size
+    if v.root < 0:  # a box corner: edge holds the node indices
+        base = np.array(v.edge[1:], dtype=float) * sk.box_size
+    else:
+        base = _point_on_edge(sk, v.edge, sk.roots[(v.level, v.edge)][v.root])
+    return base + np.array(v.offset) * L
+
+
+# --- curves on box faces ----------------------------------------------------------------------
+def all_faces(m: int):
+    for axis in range(3):
+        for q in range(m):
+            for pb in range(m):
+                for pc in range(m):
+                    yield (axis, q, pb, pc)
+
+
+def _norm_edge(axis: int, p: int, nodes: dict[int, int], m: int) -> tuple[EdgeKey, Offset]:
+    """Template edge key and cell offset for an edge given by absolute node indices."""
+    off = [0, 0, 0]
+    off[axis] = p // m
+    key = [axis, p % m]
+    for a in other_axes(axis):
+        off[a] = nodes[a] // m
+        key.append(nodes[a] % m)
+    return tuple(key), tuple(off)  # type: ignore[return-value]
+
+
+def face_boundary_edges(face: FaceKey, m: int) -> dict[str, tuple[EdgeKey, Offset]]:
+    """The four edges of a template face: 'b0','b1' run along c at b-node pb / pb+1; 'c0','c1' along b."""
+    axis, q, pb, pc = face
+    b, c = other_axes(axis)
+    return {
+        "b0": _norm_edge(c, pc, {axis: q, b: pb}, m),
+        "b1": _norm_edge(c, pc, {axis: q, b: pb + 1}, m),
+        "c0": _norm_edge(b, pb, {axis: q, c: pc}, m),
+        "c1": _norm_edge(b, pb, {axis: q, c: pc + 1}, m),
+    }
+
+
+def _face_samples(sk: CellSkeleton, samples: np.ndarray, face: FaceKey) -> np.ndarray:
+    axis, q, pb, pc = face
+    b, c = other_axes(axis)
+    n, r = sk.m * sk.r, sk.r
+    idx: list = [None, None, None]
+    idx[axis] = np.full((r + 1, r + 1), q * r % n)
+    idx[b] = ((pb * r + np.arange(r + 1)) % n)[:, None] * np.ones((1, r + 1), dtype=int)
+    idx[c] = ((pc * r + np.arange(r + 1)) % n)[None, :] * np.ones((r + 1, 1), dtype=int)
+    return samples[idx[0], idx[1], idx[2]]
+
+
+def _face_point(sk: CellSkeleton, face: FaceKey, rc: np.ndarray) -> np.ndarray:
+    """Template coordinates of (row, col) sample positions on a face."""
+    axis, q, pb, pc = face
+    b, c = other_axes(axis)
+    delta = sk.spec.cell_size / (sk.m * sk.r)
+    pts = np.zeros((len(rc), 3))
+    pts[:, axis] = q * sk.box_size
+    pts[:, b] = pb * sk.box_size + rc[:, 0] * delta
+    pts[:, c] = pc * sk.box_size + rc[:, 1] * delta
+    return pts
+
+
+def _endpoint_ref(sk: CellSkeleton, level: int, face: FaceKey, rc: np.ndarray) -> VertexRef:
+    """The exact root that a contour end on the face boundary stands for."""
+    r = sk.r
+    row, col = rc
+    edges = face_boundary_edges(face, sk.m)
+    tol = 1e-6
+    if abs(row) < tol or abs(row - r) < tol:
+        name, along = ("b0" if abs(row) < tol else "b1"), col
+    elif abs(col) < tol or abs(col - r) < tol:
+        name, along = ("c0" if abs(col) < tol else "c1"), row
+    else:
+        raise ValidationError(f"contour on face {face} ends inside the face")
+    edge, off = edges[name]
+    k = min(int(np.floor(along)), r - 1)
+    delta = sk.spec.cell_size / (sk.m * sk.r)
+    lo = edge[1] * sk.box_size + k * delta
+    roots = sk.roots[(level, edge)]
+    for i, t in enumerate(roots):
+        if lo - 1e-12 <= t <= lo + delta + 1e-12:
+            return VertexRef(level, edge, i, off)
+    raise ValidationError(f"no root on edge {edge} for a contour end on face {face}")
+
+
+def _refine_in_plane(sk: CellSkeleton, level: float, pts: np.ndarray, axis: int, iterations: int = 5) -> np.ndarray:
+    surf, L = sk.spec.surface, sk.spec.cell_size
+    p = pts.copy()
+    for _ in range(iterations):
+        f = surf.field(p, L) - level
+        g = surf.field_gradient(p, L)
+        g[:, axis] = 0.0
+        g2 = np.einsum("ij,ij->i", g, g)
+        p -= (f / np.maximum(g2, 1e-300))[:, None] * g
+    return p
+
+
+def _resample(points: np.ndarray, count: int) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.linspace(0.0, s[-1], count)
+    return np.stack([np.interp(t, s, points[:, k]) for k in range(3)], axis=-1)
+
+
+def _trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
+    L = sk.spec.cell_size
+    for face in all_faces(sk.m):
+        arr = _face_samples(sk, samples, face)
+        for li, s in enumerate(sk.levels):
+            index = 0
+            for contour in find_contours(arr, s):
+                if np.allclose(contour[0], contour[-1]) and len(contour) > 2:
+                    raise ValidationError(
+                        f"a closed level curve lies inside box face {face}; use more boxes per cell")
+                start = _endpoint_ref(sk, li, face, contour[0])
+                end = _endpoint_ref(sk, li, face, contour[-1])
+                pts = _refine_in_plane(sk, s, _face_point(sk, face, contour), face[0])
+                length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+                count = int(np.clip(np.ceil(length / (0.02 * L)), 6, 40))
+                pts = _refine_in_plane(sk, s, _resample(pts, count), face[0])
+                pts[0] = root_point(sk, start)
+                pts[-1] = root_point(sk, end)
+                sk.curves[("curve", face, li, index)] = Curve(li, face, index, start, end, pts)
+                sk.curves_on.setdefault(face, []).append(("curve", face, li, index))
+                index += 1
+
+
+# --- charts in boxes --------------------------------------------------------------------------
+def box_faces(box: tuple[int, int, int], m: int) -> list[tuple[FaceKey, Offset]]:
+    """The six faces of a template box as (template face, cell offset)."""
+    out = []
+    for axis in range(3):
+        b, c = other_axes(axis)
+        for side in (0, 1):
+            q = box[axis] + side
+            off = [0, 0, 0]
+            off[axis] = q // m
+            out.append(((axis, q % m, box[b], box[c]), tuple(off)))
+    return out
+
+
+def _loops(uses: list[tuple[Use, VertexRef, VertexRef]]) -> list[list[Use]]:
+    """Split elements (each joining two vertices) into closed loops, walked in order."""
+    at: dict[VertexRef, list[int]] = {}
+    for i, (_, a, b) in enumerate(uses):
+        at.setdefault(a, []).append(i)
+        at.setdefault(b, []).append(i)
+    for v, items in at.items():
+        if len(items) != 2:
+            raise ValidationError(f"vertex {v} joins {len(items)} boundary pieces, not 2")
+    done = [False] * len(uses)
+    loops = []
+    for first in range(len(uses)):
+        if done[first]:
+            continue
+        loop = []
+        i, forward = first, True
+        while not done[i]:
+            done[i] = True
+            use, a, b = uses[i]
+            loop.append(Use(use.kind, use.key, use.offset, not forward))
+            tip = b if forward else a
+            nxt = [j for j in at[tip] if j != i] or [i]
+            i = nxt[0]
+            forward = uses[i][1] == tip
+        loops.append(loop)
+    return loops
+
+
+def _box_uses(sk: CellSkeleton, box, level: int) -> list[tuple[Use, VertexRef, VertexRef]]:
+    uses = []
+    for face, off in box_faces(box, sk.m):
+        for key in sk.curves_on.get(face, []):
+            curve = sk.curves[key]
+            if curve.level == level:
+                uses.append((Use("curve", key, off, False), curve.start.shifted(off), curve.end.shifted(off)))
+    return uses
+
+
+def loop_points(sk: CellSkeleton, loop: list[Use]) -> np.ndarray:
+    """The loop's points in order (template coords, offsets applied), closing point dropped."""
+    L = sk.spec.cell_size
+    parts = []
+    for use in loop:
+        el = sk.curves[use.key] if use.kind == "curve" else sk.segments[use.key]
+        pts = el.points[::-1] if use.reversed else el.points
+        parts.append(pts[:-1] + np.array(use.offset) * L)
+    return np.concatenate(parts)
+
+
+def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
+    m, r, n = sk.m, sk.r, sk.m * sk.r
+    L, h = sk.spec.cell_size, sk.box_size
+    delta = L / n
+    for box in np.ndindex(m, m, m):
+        ii = [(box[a] * r + np.arange(r + 1)) % n for a in range(3)]
+        block = samples[np.ix_(*ii)]
+        origin = np.array(box) * h
+        for li, s in enumerate(sk.levels):
+            uses = _box_uses(sk, box, li)
+            loops = _loops(uses) if uses else []
+            if not (block.min() < s < block.max()):
+                if loops:
+                    raise ValidationError(f"box {box}: curves but no surface")
+                continue
+            verts, faces, normals, _ = marching_cubes(block, s, spacing=(delta,) * 3)
+            verts += origin
+            comp = _components(len(verts), faces)
+            count = comp.max() + 1
+            if count != len(loops):
+                raise ValidationError(
+                    f"box {box} level {li}: {count} surface pieces but {len(loops)} boundary loops "
+                    "(a piece that is not a disk); use more boxes per cell")
+            tree = cKDTree(verts)
+            taken = set()
+            for loop in loops:
+                pts = loop_points(sk, loop)
+                _, near = tree.query(pts)
+                label = int(np.bincount(comp[near]).argmax())
+                if label in taken:
+                    raise ValidationError(f"box {box}: two loops bound one surface piece (an annulus)")
+                taken.add(label)
+                mask = comp == label
+                g = sk.spec.surface.field_gradient(verts[mask], L) * sk.signs[li]
+                nrm = g / np.linalg.norm(g, axis=1, keepdims=True)
+                mean = nrm.mean(axis=0)
+                mean /= np.linalg.norm(mean)
+                cone = float(np.degrees(np.arccos(np.clip(nrm @ mean, -1, 1))).max())
+                if cone > 80.0:
+                    raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; use more boxes per cell")
+                sk.charts.append(Chart(box, li, loop, mean, cone, verts[mask], nrm))
+
+
+def _components(count: int, faces: np.ndarray) -> np.ndarray:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
+    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
+    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
+# --- caps on the outer faces ------------------------------------------------------------------
+def _inside(sk: CellSkeleton, pts: np.ndarray) -> np.ndarray:
+    f = sk.spec.surface.field(pts, sk.spec.cell_size)
+    if sk.spec.network == "sheet":
+        return np.abs(f) <= sk.spec.level
+    return f <= sk.spec.level
+
+
+def _find_caps(sk: CellSkeleton) -> None:
+    """Loops of curves and straight edge pieces around the solid's regions on plane 0."""
+    m, h = sk.m, sk.box_size
+    for axis in range(3):
+        for pb in range(m):
+            for pc in range(m):
+                face = (axis, 0, pb, pc)
+                uses = []
+                for key in sk.curves_on.get(face, []):
+                    curve = sk.curves[key]
+                    uses.append((Use("curve", key, (0, 0, 0), False), curve.start, curve.end))
+                for name, (edge, off) in face_boundary_edges(face, m).items():
+                    for seg in _edge_segments(sk, edge):
+                        uses.append((Use("segment", ("segment", edge, seg.index), off, False),
+                                     seg.start.shifted(off), seg.end.shifted(off)))
+                sk.caps[face] = [CapLoop(face, loop) for loop in _loops(uses)] if uses else []
+
+
+def _edge_segments(sk: CellSkeleton, edge: EdgeKey) -> list[Segment]:
+    """Pieces of a template edge inside the solid, between roots and the edge's end nodes."""
+    if edge in sk.segments_on:
+        return sk.segments_on[edge]
+    axis, p, qb, qc = edge
+    b, c = other_axes(axis)
+    node0 = [0, 0, 0]
+    node0[axis], node0[b], node0[c] = p, qb, qc
+    node1 = list(node0)
+    node1[axis] += 1
+    points: list[tuple[float, VertexRef, int]] = [(p * sk.box_size, _corner(node0, sk.m), -1)]
+    for li in range(len(sk.levels)):
+        for i, t in enumerate(sk.roots[(li, edge)]):
+            points.append((t, VertexRef(li, edge, i, (0, 0, 0)), li))
+    points.append(((p + 1) * sk.box_size, _corner(node1, sk.m), -1))
+    points.sort(key=lambda x: x[0])
+    out = []
+    for k in range(len(points) - 1):
+        (t0, v0, l0), (t1, v1, l1) = points[k], points[k + 1]
+        mid = _point_on_edge(sk, edge, 0.5 * (t0 + t1))
+        if _inside(sk, mid[None])[0]:
+            a = _point_on_edge(sk, edge, t0)
+            b_ = _point_on_edge(sk, edge, t1)
+            seg = Segment(edge, len(out), v0, v1, np.stack([a, b_]))
+            sk.segments[("segment", edge, seg.index)] = seg
+            out.append(seg)
+    sk.segments_on[edge] = out
+    return out
+
+
+def _corner(node: list[int], m: int) -> VertexRef:
+    off = tuple(v // m for v in node)
+    return VertexRef(-1, ("node",) + tuple(v % m for v in node), -1, off)  # type: ignore[arg-type]

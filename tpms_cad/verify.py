@@ -1,0 +1,169 @@
+"""Checks of a B-rep that share no code with how it was built.
+
+Deviation: points OCC puts inside each curved face (its triangulation nodes, evaluated on the
+face's own surface) are projected onto the nearest level set F = s by Newton along grad F;
+the distance moved is the deviation. Validity: BRepCheck_Analyzer; watertightness: edges
+with fewer than two faces; volume: BRepGProp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from OCP.BRep import BRep_Tool
+from OCP.BRepCheck import BRepCheck_Analyzer
+from OCP.BRepGProp import BRepGProp
+from OCP.BRepMesh import BRepMesh_IncrementalMesh
+from OCP.GeomAbs import GeomAbs_Plane
+from OCP.BRepAdaptor import BRepAdaptor_Surface
+from OCP.GProp import GProp_GProps
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
+from OCP.TopExp import TopExp, TopExp_Explorer
+from OCP.TopLoc import TopLoc_Location
+from OCP.TopoDS import TopoDS
+from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
+
+from .surfaces import Surface
+
+
+@dataclass
+class BrepCheck:
+    valid: bool
+    solids: int
+    shells: int
+    faces: int
+    faces_by_kind: dict[str, int]
+    free_edges: int
+    volume: float
+    smallest_face_area: float
+    max_edge_tolerance: float
+    max_vertex_tolerance: float
+    deviation_max: float | None = None
+    deviation_rms: float | None = None
+    deviation_points: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _count(shape, kind) -> int:
+    exp = TopExp_Explorer(shape, kind)
+    n = 0
+    while exp.More():
+        n += 1
+        exp.Next()
+    return n
+
+
+def _faces(shape):
+    exp = TopExp_Explorer(shape, TopAbs_FACE)
+    while exp.More():
+        yield TopoDS.Face(exp.Current())
+        exp.Next()
+
+
+def _surface_kind(face) -> str:
+    t = BRepAdaptor_Surface(face).GetType()
+    return str(t).split(".")[-1].replace("GeomAbs_", "").lower()
+
+
+def free_edge_count(shape) -> int:
+    """Edges bordered by fewer than two faces (a closed shell has none)."""
+    amap = EdgeFaceMap()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, amap)
+    free = 0
+    for i in range(1, amap.Extent() + 1):
+        if amap.FindFromIndex(i).Size() < 2:
+            free += 1
+    return free
+
+
+def volume(shape, eps: float = 1e-7) -> float:
+    """Volume by adaptive Gauss integration to relative error eps (the default rule is ~1e-5)."""
+    props = GProp_GProps()
+    BRepGProp.VolumeProperties_s(shape, props, eps, True)
+    return props.Mass()
+
+
+def face_area(face) -> float:
+    props = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(face, props)
+    return props.Mass()
+
+
+def _max_tolerance(shape, kind) -> float:
+    exp = TopExp_Explorer(shape, kind)
+    worst = 0.0
+    while exp.More():
+        s = exp.Current()
+        tol = BRep_Tool.Tolerance_s(TopoDS.Edge(s)) if kind == TopAbs_EDGE else BRep_Tool.Tolerance_s(TopoDS.Vertex(s))
+        worst = max(worst, tol)
+        exp.Next()
+    return worst
+
+
+def face_sample_points(shape, deflection: float) -> list[np.ndarray]:
+    """Points inside each non-planar face: its triangulation nodes (on the face's surface)."""
+    BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
+    out = []
+    for face in _faces(shape):
+        if BRepAdaptor_Surface(face).GetType() == GeomAbs_Plane:
+            continue
+        loc = TopLoc_Location()
+        tri = BRep_Tool.Triangulation_s(face, loc)
+        if tri is None:
+            continue
+        trsf = loc.Transformation()
+        pts = np.array([[p.X(), p.Y(), p.Z()] for p in
+                        (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
+        out.append(pts)
+    return out
+
+
+def level_set_distance(surface: Surface, cell_size: float, levels: list[float], points: np.ndarray,
+                       iterations: int = 8) -> np.ndarray:
+    """Distance from each point to the nearest of the level sets F = s (Newton along grad F)."""
+    f0 = surface.field(points, cell_size)
+    lv = np.asarray(levels)
+    target = lv[np.argmin(np.abs(f0[:, None] - lv[None, :]), axis=1)]
+    p = points.copy()
+    for _ in range(iterations):
+        f = surface.field(p, cell_size) - target
+        g = surface.field_gradient(p, cell_size)
+        g2 = np.einsum("ij,ij->i", g, g)
+        p -= (f / np.maximum(g2, 1e-300))[:, None] * g
+    return np.linalg.norm(p - points, axis=1)
+
+
+def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
+               levels: list[float] | None = None) -> BrepCheck:
+    """Validity, topology counts, volume, slivers, tolerances and (given F) the deviation."""
+    kinds: dict[str, int] = {}
+    smallest = np.inf
+    for face in _faces(shape):
+        k = _surface_kind(face)
+        kinds[k] = kinds.get(k, 0) + 1
+        smallest = min(smallest, face_area(face))
+    result = BrepCheck(
+        valid=bool(BRepCheck_Analyzer(shape).IsValid()),
+        solids=_count(shape, TopAbs_SOLID),
+        shells=_count(shape, TopAbs_SHELL),
+        faces=sum(kinds.values()),
+        faces_by_kind=dict(sorted(kinds.items())),
+        free_edges=free_edge_count(shape),
+        volume=volume(shape),
+        smallest_face_area=float(smallest),
+        max_edge_tolerance=_max_tolerance(shape, TopAbs_EDGE),
+        max_vertex_tolerance=_max_tolerance(shape, TopAbs_VERTEX),
+    )
+    if surface is not None and levels:
+        clouds = face_sample_points(shape, 0.02 * cell_size)
+        if clouds:
+            pts = np.concatenate(clouds)
+            d = level_set_distance(surface, cell_size, levels, pts)
+            result.deviation_max = float(d.max())
+            result.deviation_rms = float(np.sqrt(np.mean(d * d)))
+            result.deviation_points = int(len(pts))
+    return result
