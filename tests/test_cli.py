@@ -46,7 +46,6 @@ BAD = [
     (["--type", "G", "--porosity", "0.5", "--cells", "0"], "--cells must be whole numbers from 1"),
     (["--equation", "cos(X", "--porosity", "0.5"], "not a valid expression"),
     (["--equation", "os.system('x')", "--porosity", "0.5"], "not allowed"),
-    (["--type", "G"], "give --porosity"),
     (["--type", "G", "--porosity", "abc"], "invalid float value"),
     (["--type", "G", "--porosity", "0.5", "--resolution", "2"], "--resolution must be from 8 to 400"),
 ]

@@ -74,9 +74,10 @@ def test_custom_equation_equals_builtin():
 
 
 @pytest.mark.parametrize("text,message", [
-    ("__import__('os').system('true')", "unknown function"),
+    ("__import__('os').system('true')", "not allowed"),
+    ("__import__('os')", "unknown function '__import__'"),
     ("cos(X).real", "not allowed"),
-    ("(lambda: 1)()", "unknown function"),
+    ("(lambda: 1)()", "not allowed"),
     ("cos(X", "not a valid expression"),
     ("cos(X) + q", "unknown name 'q'"),
     ("X + Y", "periodic"),

@@ -20,7 +20,7 @@ from .progress import Progress
 from .spec import LatticeSpec, make_spec
 from .verify import BrepCheck, check_brep
 
-HEIGHT_GRIDS = (14, 20, 28, 40)  # height-field samples per chart side, tried in turn
+FIT_SHARE = 0.01  # each chart within 1 % of the tolerance: then a STEP re-read keeps the volume to 1e-12 (5 %: 4e-6)
 
 
 @dataclass
@@ -33,7 +33,7 @@ class BrepResult:
     dropped_fragments: list[float] = field(default_factory=list)
     stage_seconds: dict[str, float] = field(default_factory=dict)
     boxes_per_cell: int = 0
-    height_grid: int = 0
+    height_grid: int = 0  # the finest height grid any chart needed
 
     @property
     def volume_fraction(self) -> float:
@@ -86,27 +86,23 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     progress.step("cutting the cell into boxes, tracing curves")
     sk = build_skeleton(spec, m=boxes)
     times["skeleton"] = time.perf_counter() - t0
-    result = None
-    for grid in HEIGHT_GRIDS:
-        t1 = time.perf_counter()
-        asm, _ = assemble_lattice(sk, spec.cells, grid=grid, keep_fragments=keep_fragments, progress=progress)
-        solids = [Solid(s) for s in asm.solids]
-        shape = solids[0] if len(solids) == 1 else Compound(children=solids) if solids else None
-        if shape is None:
-            raise ValidationError("no solid was built")
-        times["assemble"] = times.get("assemble", 0.0) + time.perf_counter() - t1
-        t2 = time.perf_counter()
-        progress.step("checking validity and deviation")
-        check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
-                           spec.surface, spec.cell_size, sk.levels)
-        times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
-        result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, grid)
-        if (check.deviation_max is None or check.deviation_max <= spec.tolerance) and \
-                check.max_edge_tolerance <= spec.tolerance:
-            break
-        progress.step(f"deviation {check.deviation_max:.2e} mm over tolerance; refining the fit")
+    t1 = time.perf_counter()
+    asm, builder = assemble_lattice(sk, spec.cells, fit_target=FIT_SHARE * spec.tolerance,
+                                    keep_fragments=keep_fragments, progress=progress)
+    solids = [Solid(s) for s in asm.solids]
+    if not solids:
+        raise ValidationError("no solid was built")
+    shape = solids[0] if len(solids) == 1 else Compound(children=solids)
+    times["assemble"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    progress.step("checking validity and deviation")
+    check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
+                       spec.surface, spec.cell_size, sk.levels)
+    times["verify"] = time.perf_counter() - t2
+    grids = [cs.grid for cs in builder.surfaces]
+    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, max(grids))
     times["total"] = time.perf_counter() - t0
-    return result  # type: ignore[return-value]
+    return result
 
 
 def _build(type: str | None, cells, **kw) -> Solid | Compound:

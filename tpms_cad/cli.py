@@ -19,6 +19,10 @@ from .progress import Progress
 from .surfaces import BUILTIN_SURFACES, SURFACE_NAMES
 
 
+DEFAULT_TYPE = "gyroid"
+DEFAULT_POROSITY = 0.7
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line and exit status 2."""
 
@@ -29,13 +33,14 @@ class _Parser(argparse.ArgumentParser):
 def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("structure")
     g.add_argument("--type", "-t", help=f"surface type: {', '.join(SURFACE_NAMES)} "
-                   "(or P, G, D, I-WP, F-RD, L; case-insensitive)")
+                   f"(or P, G, D, I-WP, F-RD, L; case-insensitive; default {DEFAULT_TYPE})")
     g.add_argument("--equation", help="your own level-set function of X, Y, Z (X = 2*pi*x/L), "
                    "2*pi-periodic, e.g. 'cos(X)+cos(Y)+cos(Z)'")
     g.add_argument("--network", default="sheet", choices=["sheet", "solid"],
                    help="sheet: -c <= F <= c (default); solid: F <= c")
     lv = g.add_mutually_exclusive_group()
-    lv.add_argument("--porosity", type=float, help="void fraction, 0..1 (the level c is solved for it)")
+    lv.add_argument("--porosity", type=float,
+                    help=f"void fraction, 0..1; the level c is solved for it (default {DEFAULT_POROSITY})")
     lv.add_argument("--level", type=float, help="level constant c instead of --porosity")
     g.add_argument("--cell-size", type=float, default=1.0, help="cell edge length in mm (default 1)")
     g.add_argument("--cells", type=int, nargs="+", default=None, metavar="N",
@@ -49,12 +54,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def _spec_from(args: argparse.Namespace, default_cells: int = 1):
     from .spec import make_spec
 
-    if args.type is None and args.equation is None:
-        raise InputError(f"--type is required (one of {', '.join(SURFACE_NAMES)}) or give --equation")
-    if args.porosity is None and args.level is None:
-        raise InputError("give --porosity (0..1) or --level")
+    kind = args.type if args.type is not None or args.equation is not None else DEFAULT_TYPE
+    porosity = DEFAULT_POROSITY if args.porosity is None and args.level is None else args.porosity
     return make_spec(
-        args.type, equation=args.equation, network=args.network, porosity=args.porosity,
+        kind, equation=args.equation, network=args.network, porosity=porosity,
         level=args.level, cell_size=args.cell_size,
         cells=tuple(args.cells) if args.cells else default_cells,
         tolerance=getattr(args, "tolerance", None),
@@ -145,7 +148,7 @@ def _cmd_brep(args: argparse.Namespace) -> int:
     if failed:
         params["FLAGGED"] = "; ".join(failed)
     t0 = time.perf_counter()
-    size = export_step(result.shape, args.output, params, name=name, write_pcurves=not args.no_pcurves)
+    size = export_step(result.shape, args.output, params, name=name)
     report["seconds"]["step_write"] = time.perf_counter() - t0
     report["step_bytes"] = size
     report["output"] = args.output
@@ -252,7 +255,6 @@ def build_parser() -> argparse.ArgumentParser:
                        help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
         p.add_argument("--keep-fragments", action="store_true",
                        help="keep tiny corner pieces as extra solids (default: drop and report)")
-        p.add_argument("--no-pcurves", action="store_true", help="leave 2-D parameter curves out of the STEP")
         p.add_argument("--report", help="write the measurements as JSON")
         p.add_argument("--json", action="store_true", help="print the report as JSON")
         p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")

@@ -3,6 +3,9 @@
 build123d's export_step does the writer set-up (units, product name from the label,
 pcurves, timestamp); the header's FILE_DESCRIPTION is then replaced by the design
 parameters so any CAD user can see what the file is (type, network, porosity, c, ...).
+
+Pcurves are written by default: without them a reader re-projects the edges and the
+re-read volume moves by up to 1e-5 (diamond cell); with them it agrees to 1e-12.
 """
 
 from __future__ import annotations

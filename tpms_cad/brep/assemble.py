@@ -11,20 +11,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from OCP.BRep import BRep_Builder
+from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakeVertex
 from OCP.BRepGProp import BRepGProp
 from OCP.GProp import GProp_GProps
 from OCP.gp import gp_Dir, gp_Pln, gp_Pnt, gp_Vec
 from OCP.ShapeFix import ShapeFix_Edge
-from OCP.TopAbs import TopAbs_EDGE
-from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Edge, TopoDS_Face, TopoDS_Shell, TopoDS_Solid, TopoDS_Vertex, TopoDS_Wire
 
 from ..errors import ValidationError
 from ..progress import Progress
 from .cells import CellSkeleton, Chart, Use, VertexRef, loop_points, root_point
-from .geometry import chart_frame, fit_chart_surface, interpolate_curve
+from .geometry import ChartSurface, chart_frame, fit_chart, interpolate_curve
 
 
 @dataclass
@@ -48,15 +46,17 @@ class Assembly:
 class LatticeBuilder:
     """Instantiates the template skeleton over cells = (nx, ny, nz)."""
 
-    def __init__(self, sk: CellSkeleton, grid: int = 14) -> None:
+    def __init__(self, sk: CellSkeleton, fit_target: float) -> None:
         self.sk = sk
         self.L = sk.spec.cell_size
         self.tol = 1e-7 * self.L
-        self.grid = grid
+        self.fit_target = fit_target
+        self.fit_errors: list[float] = []
         self._vertices: dict[VertexRef, TopoDS_Vertex] = {}
         self._edges: dict[tuple, TopoDS_Edge] = {}
         self._template_curves: dict[tuple, object] = {}
-        self.surfaces: list = []  # template B-spline surface per chart
+        self.surfaces: list[ChartSurface] = []  # template height-field surface per chart
+        self._pcurves: dict[tuple, tuple] = {}  # (chart, curve, offset) -> (pcurve, tolerance)
         self.fix_edge = ShapeFix_Edge()
         self.bb = BRep_Builder()
 
@@ -64,8 +64,9 @@ class LatticeBuilder:
     def fit(self, progress: Progress) -> None:
         with progress.bar("fitting B-spline surfaces", total=len(self.sk.charts)) as bar:
             for chart in self.sk.charts:
-                surf, _ = fit_chart_surface(self.sk, chart, self.grid)
-                self.surfaces.append(surf)
+                cs, err = fit_chart(self.sk, chart, self.fit_target)
+                self.surfaces.append(cs)
+                self.fit_errors.append(err)
                 bar.update()
         for key, curve in self.sk.curves.items():
             self._template_curves[key] = interpolate_curve(curve.points, self.tol)
@@ -115,15 +116,31 @@ class LatticeBuilder:
         chart = self.sk.charts[index]
         loop = _oriented(self.sk, chart.loop, chart_frame(chart.normal)[2])
         wire, keys = self._wire(loop, cell)
-        surf = self.surfaces[index].Translated(gp_Vec(*map(float, np.array(cell, dtype=float) * self.L)))
+        cs = self.surfaces[index]
+        surf = cs.surface.Translated(gp_Vec(*map(float, np.array(cell, dtype=float) * self.L)))
         # BRep_Builder, not MakeFace: MakeFace "checks inside" without pcurves and may flip the wire
         face = TopoDS_Face()
         self.bb.MakeFace(face, surf, self.tol)
         self.bb.Add(face, wire)
-        self._add_pcurves(face)
+        # pcurves by projection (ShapeFix_Edge), once per chart edge: a translated cell's
+        # pcurves are the same 2-D curves, so later cells copy them. (Interpolating the edges'
+        # (u, v) in the height-field frame was tried: smaller, but OCCT's STEP reader then
+        # split the edges a cap shares with a B-spline face.)
+        for use in loop:
+            edge, _ = self._edge(use, cell)
+            key = (index, use.key, use.offset)
+            cached = self._pcurves.get(key)
+            if cached is None:
+                self.fix_edge.FixAddPCurve(edge, face, False, self.tol)
+                self.fix_edge.FixSameParameter(edge)
+                self._pcurves[key] = (BRep_Tool.CurveOnSurface_s(edge, face, 0.0, 0.0), BRep_Tool.Tolerance_s(edge))
+            else:
+                pcurve, tol = cached
+                self.bb.UpdateEdge(edge, pcurve, face, max(tol, BRep_Tool.Tolerance_s(edge)))
         return FaceRecord(face, "bspline", chart.level, keys, cell, index)
 
     def cap_face(self, loop: list[Use], axis: int, side: int, cell: tuple[int, int, int]) -> FaceRecord:
+        """A planar cap on the lattice's outer plane (side 0: min, 1: max of axis)."""
         normal = np.zeros(3)
         normal[axis] = -1.0 if side == 0 else 1.0
         loop = _oriented(self.sk, loop, normal)
@@ -136,14 +153,6 @@ class LatticeBuilder:
             raise ValidationError("cap face construction failed")
         return FaceRecord(mk.Face(), "cap", -1, keys, cell)
 
-    def _add_pcurves(self, face: TopoDS_Face) -> None:
-        exp = TopExp_Explorer(face, TopAbs_EDGE)
-        while exp.More():
-            edge = TopoDS.Edge(exp.Current())
-            self.fix_edge.FixAddPCurve(edge, face, False, self.tol)
-            self.fix_edge.FixSameParameter(edge)
-            exp.Next()
-
 
 def _oriented(sk: CellSkeleton, loop: list[Use], normal: np.ndarray) -> list[Use]:
     """The loop turned counter-clockwise about normal (outer boundary of a forward face)."""
@@ -154,12 +163,15 @@ def _oriented(sk: CellSkeleton, loop: list[Use], normal: np.ndarray) -> list[Use
     return [Use(u.kind, u.key, u.offset, not u.reversed) for u in reversed(loop)]
 
 
-def assemble_lattice(sk: CellSkeleton, cells: tuple[int, int, int], grid: int = 14,
+def assemble_lattice(sk: CellSkeleton, cells: tuple[int, int, int], fit_target: float,
                      keep_fragments: bool = False, fragment_fraction: float = 1e-2,
                      progress: Progress | None = None) -> tuple[Assembly, LatticeBuilder]:
-    """Faces for every cell's charts plus caps on the outer boundary, grouped into solids."""
+    """Faces for every cell's charts plus caps on the outer boundary, grouped into solids.
+
+    fit_target: the distance each chart's surface must keep to its level set (its grid is
+    refined chart by chart until it does, or the finest grid is used)."""
     progress = progress or Progress.quiet()
-    builder = LatticeBuilder(sk, grid)
+    builder = LatticeBuilder(sk, fit_target)
     builder.fit(progress)
     asm = Assembly()
     cell_list = list(np.ndindex(*cells))

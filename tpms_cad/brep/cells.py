@@ -1,6 +1,6 @@
 """The combinatorial skeleton of one periodic cell, cut into m x m x m boxes.
 
-Everything is read off one periodic lattice of samples of F (n = m * r per period), so the
+Everything is read off one periodic lattice of n^3 samples of F per cell, so the
 edge roots, the face contours and the box meshes all see the same signs and agree by
 construction: a root found on a box edge is exactly one end of one contour on each face
 that borders that edge. Nothing here touches OCC; geometry.py turns it into curves and
@@ -10,7 +10,10 @@ Indexing: a template edge is (axis, p, qb, qc): it runs along `axis` over interv
 node indices qb, qc of the two other axes (in increasing axis order). A template face is
 (axis, q, pb, pc): the plane axis = q, rectangle pb, pc of the other two axes. All indices
 are taken mod m; a reference from a box or face to an element of the next cell carries an
-integer cell offset (ox, oy, oz).
+integer cell offset (ox, oy, oz). The m cut planes per axis sit at sample indices
+`planes[0] = 0 < planes[1] < ... < planes[m-1]` (planes[m] = n closes the period): the
+outer planes of any lattice are at 0 mod L, the inner ones may be shifted to where the
+surface crosses them well (the diamond's at 1/8 + k/4).
 """
 
 from __future__ import annotations
@@ -104,8 +107,7 @@ class CapLoop:
 @dataclass
 class CellSkeleton:
     spec: LatticeSpec
-    m: int
-    r: int
+    planes: np.ndarray  # sample indices of the m cut planes per axis, plus n at the end
     levels: list[float]
     signs: list[float]  # outward normal = sign * grad F on each level
     roots: dict[tuple[int, EdgeKey], list[float]] = field(default_factory=dict)  # (level, edge) -> coords
@@ -117,24 +119,59 @@ class CellSkeleton:
     segments_on: dict[EdgeKey, list[Segment]] = field(default_factory=dict)
 
     @property
-    def box_size(self) -> float:
-        return self.spec.cell_size / self.m
+    def m(self) -> int:
+        return len(self.planes) - 1
+
+    @property
+    def n(self) -> int:
+        return int(self.planes[-1])
+
+    @property
+    def delta(self) -> float:
+        return self.spec.cell_size / self.n
+
+    def node(self, k: int) -> float:
+        """Coordinate of cut plane k (any integer; periodic with the cell)."""
+        q, rem = divmod(k, self.m)
+        return (q * self.n + int(self.planes[rem])) * self.delta
+
+    def span(self, k: int) -> np.ndarray:
+        """Sample indices (mod n) from plane k to plane k + 1, both included."""
+        return np.arange(int(self.planes[k]), int(self.planes[k + 1]) + 1) % self.n
 
 
-def default_boxes(spec: LatticeSpec) -> int:
-    """Boxes per cell axis where every chart of the type is a disk and a height field."""
-    return {"primitive": 4, "gyroid": 4, "diamond": 8, "iwp": 8}.get(spec.surface.name, 8)
+# cut planes per cell (fractions of L) where every chart of the type is a disk and a height field
+DEFAULT_PLANES = {
+    "primitive": (0, 1 / 4, 1 / 2, 3 / 4),
+    "gyroid": (0, 1 / 4, 1 / 2, 3 / 4),
+    "diamond": (0, 1 / 8, 3 / 8, 5 / 8, 7 / 8),
+    "iwp": tuple(k / 8 for k in range(8)),
+}
 
 
-def build_skeleton(spec: LatticeSpec, m: int | None = None, r: int = 24) -> CellSkeleton:
-    """Roots, face curves, box charts and cap loops of one cell (periodic template)."""
-    m = m or default_boxes(spec)
+def cut_planes(spec: LatticeSpec, boxes: int | None = None) -> tuple[float, ...]:
+    """The type's default cut planes, or `boxes` uniform ones."""
+    if boxes:
+        return tuple(k / boxes for k in range(boxes))
+    return DEFAULT_PLANES.get(spec.surface.name, tuple(k / 8 for k in range(8)))
+
+
+def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -> CellSkeleton:
+    """Roots, face curves, box charts and cap loops of one cell (periodic template).
+
+    m: uniform boxes per axis instead of the type's default planes; samples: per cell edge.
+    """
+    fractions = cut_planes(spec, m)
+    n = max(samples, 24 * len(fractions))
+    n = int(np.ceil(n / 24) * 24)  # multiples of 1/8 (and 1/6) land on samples
+    planes = np.array([int(round(f * n)) for f in fractions] + [n])
+    if np.any(np.diff(planes) < 4):
+        raise ValidationError("cut planes are too close for the sample grid")
     if spec.network == "sheet":
         levels, signs = [-spec.level, spec.level], [-1.0, 1.0]
     else:
         levels, signs = [spec.level], [1.0]
-    sk = CellSkeleton(spec, m, r, levels, signs)
-    n = m * r
+    sk = CellSkeleton(spec, planes, levels, signs)
     delta = spec.cell_size / n
     g = np.arange(n) * delta
     samples = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
@@ -149,11 +186,11 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, r: int = 24) -> Cell
 def _edge_samples(sk: CellSkeleton, samples: np.ndarray, edge: EdgeKey) -> np.ndarray:
     axis, p, qb, qc = edge
     b, c = other_axes(axis)
-    n = sk.m * sk.r
+    along = sk.span(p)
     idx = [0, 0, 0]
-    idx[axis] = (p * sk.r + np.arange(sk.r + 1)) % n
-    idx[b] = np.full(sk.r + 1, qb * sk.r % n)
-    idx[c] = np.full(sk.r + 1, qc * sk.r % n)
+    idx[axis] = along
+    idx[b] = np.full(along.size, int(sk.planes[qb]))
+    idx[c] = np.full(along.size, int(sk.planes[qc]))
     return samples[idx[0], idx[1], idx[2]]
 
 
@@ -162,8 +199,8 @@ def _point_on_edge(sk: CellSkeleton, edge: EdgeKey, coord: float) -> np.ndarray:
     b, c = other_axes(axis)
     pt = np.zeros(3)
     pt[axis] = coord
-    pt[b] = qb * sk.box_size
-    pt[c] = qc * sk.box_size
+    pt[b] = sk.node(qb)
+    pt[c] = sk.node(qc)
     return pt
 
 
@@ -176,12 +213,12 @@ def all_edges(m: int):
 
 
 def _find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
-    delta = sk.spec.cell_size / (sk.m * sk.r)
+    delta = sk.delta
     surf, L = sk.spec.surface, sk.spec.cell_size
     for edge in all_edges(sk.m):
         axis, p = edge[0], edge[1]
         vals = _edge_samples(sk, samples, edge)
-        base = p * sk.box_size
+        base = sk.node(p)
         for li, s in enumerate(sk.levels):
             d = vals - s
             cross = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
@@ -197,7 +234,7 @@ def root_point(sk: CellSkeleton, v: VertexRef) -> np.ndarray:
     """Position of a vertex (template coordinates plus its cell offset)."""
     L = sk.spec.cell_size
     if v.root < 0:  # a box corner: edge holds the node indices
-        base = np.array(v.edge[1:], dtype=float) * sk.box_size
+        base = np.array([sk.node(k) for k in v.edge[1:]])
     else:
         base = _point_on_edge(sk, v.edge, sk.roots[(v.level, v.edge)][v.root])
     return base + np.array(v.offset) * L
@@ -238,11 +275,11 @@ def face_boundary_edges(face: FaceKey, m: int) -> dict[str, tuple[EdgeKey, Offse
 def _face_samples(sk: CellSkeleton, samples: np.ndarray, face: FaceKey) -> np.ndarray:
     axis, q, pb, pc = face
     b, c = other_axes(axis)
-    n, r = sk.m * sk.r, sk.r
+    ib, ic = sk.span(pb), sk.span(pc)
     idx: list = [None, None, None]
-    idx[axis] = np.full((r + 1, r + 1), q * r % n)
-    idx[b] = ((pb * r + np.arange(r + 1)) % n)[:, None] * np.ones((1, r + 1), dtype=int)
-    idx[c] = ((pc * r + np.arange(r + 1)) % n)[None, :] * np.ones((r + 1, 1), dtype=int)
+    idx[axis] = np.full((ib.size, ic.size), int(sk.planes[q]))
+    idx[b] = ib[:, None] * np.ones((1, ic.size), dtype=int)
+    idx[c] = ic[None, :] * np.ones((ib.size, 1), dtype=int)
     return samples[idx[0], idx[1], idx[2]]
 
 
@@ -250,30 +287,30 @@ def _face_point(sk: CellSkeleton, face: FaceKey, rc: np.ndarray) -> np.ndarray:
     """Template coordinates of (row, col) sample positions on a face."""
     axis, q, pb, pc = face
     b, c = other_axes(axis)
-    delta = sk.spec.cell_size / (sk.m * sk.r)
     pts = np.zeros((len(rc), 3))
-    pts[:, axis] = q * sk.box_size
-    pts[:, b] = pb * sk.box_size + rc[:, 0] * delta
-    pts[:, c] = pc * sk.box_size + rc[:, 1] * delta
+    pts[:, axis] = sk.node(q)
+    pts[:, b] = sk.node(pb) + rc[:, 0] * sk.delta
+    pts[:, c] = sk.node(pc) + rc[:, 1] * sk.delta
     return pts
 
 
 def _endpoint_ref(sk: CellSkeleton, level: int, face: FaceKey, rc: np.ndarray) -> VertexRef:
     """The exact root that a contour end on the face boundary stands for."""
-    r = sk.r
     row, col = rc
+    rows = sk.span(face[2]).size - 1
+    cols = sk.span(face[3]).size - 1
     edges = face_boundary_edges(face, sk.m)
     tol = 1e-6
-    if abs(row) < tol or abs(row - r) < tol:
-        name, along = ("b0" if abs(row) < tol else "b1"), col
-    elif abs(col) < tol or abs(col - r) < tol:
-        name, along = ("c0" if abs(col) < tol else "c1"), row
+    if abs(row) < tol or abs(row - rows) < tol:
+        name, along, count = ("b0" if abs(row) < tol else "b1"), col, cols
+    elif abs(col) < tol or abs(col - cols) < tol:
+        name, along, count = ("c0" if abs(col) < tol else "c1"), row, rows
     else:
         raise ValidationError(f"contour on face {face} ends inside the face")
     edge, off = edges[name]
-    k = min(int(np.floor(along)), r - 1)
-    delta = sk.spec.cell_size / (sk.m * sk.r)
-    lo = edge[1] * sk.box_size + k * delta
+    k = min(int(np.floor(along)), count - 1)
+    delta = sk.delta
+    lo = sk.node(edge[1]) + k * delta
     roots = sk.roots[(level, edge)]
     for i, t in enumerate(roots):
         if lo - 1e-12 <= t <= lo + delta + 1e-12:
@@ -387,13 +424,11 @@ def loop_points(sk: CellSkeleton, loop: list[Use]) -> np.ndarray:
 
 
 def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
-    m, r, n = sk.m, sk.r, sk.m * sk.r
-    L, h = sk.spec.cell_size, sk.box_size
-    delta = L / n
+    m, L, delta = sk.m, sk.spec.cell_size, sk.delta
     for box in np.ndindex(m, m, m):
-        ii = [(box[a] * r + np.arange(r + 1)) % n for a in range(3)]
+        ii = [sk.span(box[a]) for a in range(3)]
         block = samples[np.ix_(*ii)]
-        origin = np.array(box) * h
+        origin = np.array([sk.node(k) for k in box])
         for li, s in enumerate(sk.levels):
             uses = _box_uses(sk, box, li)
             loops = _loops(uses) if uses else []
@@ -421,12 +456,26 @@ def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
                 mask = comp == label
                 g = sk.spec.surface.field_gradient(verts[mask], L) * sk.signs[li]
                 nrm = g / np.linalg.norm(g, axis=1, keepdims=True)
-                mean = nrm.mean(axis=0)
-                mean /= np.linalg.norm(mean)
+                mean = cone_axis(nrm)
                 cone = float(np.degrees(np.arccos(np.clip(nrm @ mean, -1, 1))).max())
                 if cone > 80.0:
                     raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; use more boxes per cell")
                 sk.charts.append(Chart(box, li, loop, mean, cone, verts[mask], nrm))
+
+
+def cone_axis(normals: np.ndarray, iterations: int = 300) -> np.ndarray:
+    """The axis of (nearly) the narrowest cone holding all unit normals.
+
+    Steps toward the worst-served normal with shrinking weights (Badoiu-Clarkson); it makes
+    the height fields flatter than the mean normal does (D at porosity 0.5: 68 -> 55 deg).
+    """
+    w = normals.mean(axis=0)
+    w /= np.linalg.norm(w)
+    for k in range(iterations):
+        worst = normals[int(np.argmin(normals @ w))]
+        w = w + (worst - w) / (k + 2)
+        w /= np.linalg.norm(w)
+    return w
 
 
 def _components(count: int, faces: np.ndarray) -> np.ndarray:
@@ -449,7 +498,7 @@ def _inside(sk: CellSkeleton, pts: np.ndarray) -> np.ndarray:
 
 def _find_caps(sk: CellSkeleton) -> None:
     """Loops of curves and straight edge pieces around the solid's regions on plane 0."""
-    m, h = sk.m, sk.box_size
+    m = sk.m
     for axis in range(3):
         for pb in range(m):
             for pc in range(m):
@@ -475,11 +524,11 @@ def _edge_segments(sk: CellSkeleton, edge: EdgeKey) -> list[Segment]:
     node0[axis], node0[b], node0[c] = p, qb, qc
     node1 = list(node0)
     node1[axis] += 1
-    points: list[tuple[float, VertexRef, int]] = [(p * sk.box_size, _corner(node0, sk.m), -1)]
+    points: list[tuple[float, VertexRef, int]] = [(sk.node(p), _corner(node0, sk.m), -1)]
     for li in range(len(sk.levels)):
         for i, t in enumerate(sk.roots[(li, edge)]):
             points.append((t, VertexRef(li, edge, i, (0, 0, 0)), li))
-    points.append(((p + 1) * sk.box_size, _corner(node1, sk.m), -1))
+    points.append((sk.node(p + 1), _corner(node1, sk.m), -1))
     points.sort(key=lambda x: x[0])
     out = []
     for k in range(len(points) - 1):
