@@ -93,3 +93,12 @@ def test_public_api_returns_build123d_solids():
     assert cell.volume == pytest.approx(0.3 * 8.0, abs=0.002 * 8.0)
     bb = cell.bounding_box()
     assert bb.min.X == pytest.approx(0, abs=1e-5) and bb.max.X == pytest.approx(2.0, abs=1e-5)  # box + tolerance
+
+
+@pytest.mark.parametrize("name", ["primitive", "gyroid"])
+def test_solid_network_cell(name):
+    spec = make_spec(name, network="solid", porosity=0.6)
+    result = build_brep(spec)
+    assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
+    assert abs(result.volume_fraction - 0.4) <= 0.002
+    assert result.check.deviation_max <= spec.tolerance

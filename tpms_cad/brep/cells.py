@@ -315,7 +315,9 @@ def _endpoint_ref(sk: CellSkeleton, level: int, face: FaceKey, rc: np.ndarray) -
     for i, t in enumerate(roots):
         if lo - 1e-12 <= t <= lo + delta + 1e-12:
             return VertexRef(level, edge, i, off)
-    raise ValidationError(f"no root on edge {edge} for a contour end on face {face}")
+    raise ValidationError(
+        f"the level surface touches a box corner (edge {edge}); this happens at symmetric levels "
+        "such as c = 0 of a solid network; a level or porosity a little different avoids it")
 
 
 def _refine_in_plane(sk: CellSkeleton, level: float, pts: np.ndarray, axis: int, iterations: int = 5) -> np.ndarray:
