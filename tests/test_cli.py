@@ -1,7 +1,6 @@
 """The command line: results on success, one-line errors with exit 2 and no file on bad input."""
 
 import json
-import os
 import subprocess
 import sys
 

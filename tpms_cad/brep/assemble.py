@@ -21,7 +21,7 @@ from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Edge, TopoDS_Face, TopoDS
 
 from ..errors import ValidationError
 from ..progress import Progress
-from .cells import CellSkeleton, Chart, Use, VertexRef, loop_points, root_point
+from .cells import CellSkeleton, Use, VertexRef, loop_points, root_point
 from .geometry import ChartSurface, chart_frame, fit_chart, interpolate_curve
 
 

@@ -216,9 +216,8 @@ def _find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
     delta = sk.delta
     surf, L = sk.spec.surface, sk.spec.cell_size
     for edge in all_edges(sk.m):
-        axis, p = edge[0], edge[1]
         vals = _edge_samples(sk, samples, edge)
-        base = sk.node(p)
+        base = sk.node(edge[1])
         for li, s in enumerate(sk.levels):
             d = vals - s
             cross = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
@@ -526,15 +525,15 @@ def _edge_segments(sk: CellSkeleton, edge: EdgeKey) -> list[Segment]:
     node0[axis], node0[b], node0[c] = p, qb, qc
     node1 = list(node0)
     node1[axis] += 1
-    points: list[tuple[float, VertexRef, int]] = [(sk.node(p), _corner(node0, sk.m), -1)]
+    points: list[tuple[float, VertexRef]] = [(sk.node(p), _corner(node0, sk.m))]
     for li in range(len(sk.levels)):
         for i, t in enumerate(sk.roots[(li, edge)]):
-            points.append((t, VertexRef(li, edge, i, (0, 0, 0)), li))
-    points.append((sk.node(p + 1), _corner(node1, sk.m), -1))
+            points.append((t, VertexRef(li, edge, i, (0, 0, 0))))
+    points.append((sk.node(p + 1), _corner(node1, sk.m)))
     points.sort(key=lambda x: x[0])
     out = []
     for k in range(len(points) - 1):
-        (t0, v0, l0), (t1, v1, l1) = points[k], points[k + 1]
+        (t0, v0), (t1, v1) = points[k], points[k + 1]
         mid = _point_on_edge(sk, edge, 0.5 * (t0 + t1))
         if _inside(sk, mid[None])[0]:
             a = _point_on_edge(sk, edge, t0)

@@ -113,7 +113,6 @@ def _xyz(p) -> tuple[float, float, float]:
 
 def fit_chart_surface(sk: CellSkeleton, chart: Chart, grid: int) -> ChartSurface:
     """Height-field B-spline of one chart on a grid x grid height field, in template coordinates."""
-    surf, L = sk.spec.surface, sk.spec.cell_size
     level = sk.levels[chart.level]
     e1, e2, w = chart_frame(chart.normal)
     boundary = loop_points(sk, chart.loop)
