@@ -18,7 +18,7 @@ from .brep.cells import build_skeleton
 from .errors import ValidationError
 from .progress import Progress
 from .spec import LatticeSpec, make_spec
-from .verify import BrepCheck, check_brep
+from .verify import BrepCheck, check_brep, judge
 
 FIT_SHARE = 0.01  # each chart within 1 % of the tolerance: then a STEP re-read keeps the volume to 1e-12 (5 %: 4e-6)
 
@@ -41,21 +41,8 @@ class BrepResult:
 
     def failures(self) -> list[str]:
         """What failed the product's own checks (empty when the body is good)."""
-        c, s = self.check, self.spec
-        out = []
-        if not c.valid:
-            out.append("BRepCheck invalid")
-        if c.free_edges:
-            out.append(f"{c.free_edges} free edges")
-        if c.volume <= 0:
-            out.append("non-positive volume")
-        if abs(self.volume_fraction - s.volume_fraction) > 0.002:
-            out.append(f"volume fraction {self.volume_fraction:.4f} vs target {s.volume_fraction:.4f}")
-        if c.deviation_max is not None and c.deviation_max > s.tolerance:
-            out.append(f"deviation {c.deviation_max:.3g} mm > tolerance {s.tolerance:.3g} mm")
-        if c.max_edge_tolerance > s.tolerance:
-            out.append(f"edge tolerance {c.max_edge_tolerance:.3g} mm > tolerance {s.tolerance:.3g} mm")
-        return out
+        s = self.spec
+        return judge(self.check, s.tolerance, s.box_volume, s.volume_fraction)
 
     def report(self) -> dict:
         c = self.check
@@ -97,7 +84,7 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     t2 = time.perf_counter()
     progress.step("checking validity and deviation")
     check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
-                       spec.surface, spec.cell_size, sk.levels)
+                       spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size))
     times["verify"] = time.perf_counter() - t2
     grids = [cs.grid for cs in builder.surfaces]
     result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, max(grids))

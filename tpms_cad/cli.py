@@ -10,6 +10,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Callable, Sequence
 
 from . import __version__
@@ -130,9 +131,13 @@ def _cmd_brep(args: argparse.Namespace) -> int:
     from .export import export_step
     from .fileio import atomic_output
 
+    from .femesh import MESH_SUFFIXES
+
     check_writable(args.output, (".step", ".stp"))
     if args.report:
         check_writable(args.report, (".json",))
+    if args.mesh:
+        check_writable(args.mesh, MESH_SUFFIXES)
     progress = Progress(False if args.quiet else None)
     spec = _spec_from(args, default_cells=2 if args.command == "lattice" else 1)
     if args.command == "unitcell" and spec.cells != (1, 1, 1):
@@ -152,6 +157,10 @@ def _cmd_brep(args: argparse.Namespace) -> int:
     report["seconds"]["step_write"] = time.perf_counter() - t0
     report["step_bytes"] = size
     report["output"] = args.output
+    if args.mesh:
+        from .femesh import tet_mesh
+
+        report["mesh"] = tet_mesh(args.output, args.mesh, cell_size=spec.cell_size, progress=progress).as_dict()
     if args.report:
         with atomic_output(args.report, "w") as fh:
             json.dump(report, fh, indent=2)
@@ -173,6 +182,81 @@ def _cmd_brep(args: argparse.Namespace) -> int:
         print(f"  time {report['seconds']['total']:.1f} s")
         if failed:
             print(f"  FLAGGED: written with --force although it failed: {'; '.join(failed)}")
+        if args.mesh:
+            _print_mesh(report["mesh"])
+    return 0
+
+
+# --- check ----------------------------------------------------------------------------------
+def _cmd_check(args: argparse.Namespace) -> int:
+    from .stepcheck import check_step, spec_for_file
+
+    if not 0 < args.max_fraction_error < 1:
+        raise InputError(f"--max-fraction-error must be between 0 and 1, got {args.max_fraction_error:g}")
+    progress = Progress(False if args.quiet else None)
+    spec = spec_for_file(args.file, type=args.type, equation=args.equation, network=args.network,
+                         porosity=args.porosity, level=args.level, cell_size=args.cell_size,
+                         cells=tuple(args.cells) if args.cells else None, tolerance=args.tolerance)
+    progress.step(f"reading {args.file} and checking it against a {spec.network} {spec.surface.name}")
+    result = check_step(args.file, spec, args.max_fraction_error)
+    rep = result.report()
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        c = result.check
+        kinds = ", ".join(f"{v} {k}" for k, v in c.faces_by_kind.items())
+        print(f"{args.file}: {'PASSED' if rep['passed'] else 'FAILED'}")
+        print(f"  expected: {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity "
+              f"{spec.porosity:.4f}, {'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm")
+        print(f"  valid: {c.valid}, solids: {c.solids}, shells: {c.shells}, free edges: {c.free_edges}")
+        print(f"  faces: {c.faces} ({kinds}); smallest face {c.smallest_face_area:.3g} mm^2")
+        print(f"  volume {c.volume:.6g} mm^3: volume fraction {result.volume_fraction:.5f} "
+              f"(target {spec.volume_fraction:.5f}), porosity {1 - result.volume_fraction:.5f}")
+        if c.deviation_max is not None:
+            print(f"  deviation from the level surfaces: max {c.deviation_max:.3g} mm, rms {c.deviation_rms:.3g} mm "
+                  f"over {c.deviation_points} points (tolerance {spec.tolerance:.3g} mm)")
+        print(f"  largest tolerance: edge {c.max_edge_tolerance:.3g} mm, vertex {c.max_vertex_tolerance:.3g} mm")
+        lo, hi = result.box
+        print("  bounding box: " + ", ".join(f"{n} {a:.6g}..{b:.6g}" for n, a, b in zip("xyz", lo, hi)) + " mm")
+        for f in result.failures:
+            print(f"  failed: {f}")
+    if result.failures:
+        print(f"tpms-cad check: failed: {'; '.join(result.failures)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+# --- mesh -----------------------------------------------------------------------------------
+def _print_mesh(m: dict) -> None:
+    groups = ", ".join(f"{k} {v}" for k, v in m["groups"].items())
+    print(f"wrote {m['output']}: {m['elements']} tetrahedra (order {m['order']}), {m['nodes']} nodes, "
+          f"size {m['size']:.3g} mm")
+    print(f"  quality: SICN min {m['sicn_min']:.3f} mean {m['sicn_mean']:.3f}, gamma min {m['gamma_min']:.3f} "
+          f"mean {m['gamma_mean']:.3f}; {m['poor_elements']} elements below SICN 0.1")
+    print(f"  node groups: {groups}; mesh volume {m['mesh_volume']:.6g} mm^3")
+    for note in m["notes"]:
+        print(f"  note: {note}")
+
+
+def _cmd_mesh(args: argparse.Namespace) -> int:
+    from .export import read_step_parameters
+    from .femesh import MESH_SUFFIXES, tet_mesh
+
+    check_writable(args.output, MESH_SUFFIXES)
+    if not Path(args.file).is_file():
+        raise InputError(f"no such file '{args.file}'")
+    if not 0 <= args.curvature <= 100:
+        raise InputError(f"--curvature must be from 0 (off) to 100 elements per 2 pi, got {args.curvature}")
+    cell_size = args.cell_size
+    if cell_size is None and "cell_size" in (header := read_step_parameters(args.file)):
+        cell_size = float(header["cell_size"])
+    progress = Progress(False if args.quiet else None)
+    result = tet_mesh(args.file, args.output, size=args.size, order=args.order, cell_size=cell_size,
+                      curvature=args.curvature, force=args.force, progress=progress)
+    if args.json:
+        print(json.dumps(result.as_dict(), indent=2))
+    else:
+        _print_mesh(result.as_dict())
     return 0
 
 
@@ -259,8 +343,45 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print the report as JSON")
         p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")
         p.add_argument("-o", "--output", required=True, help="output .step file")
+        p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
         _add_common(p)
         p.set_defaults(func=_cmd_brep)
+
+    p = sub.add_parser("check", help="check any STEP: validity, free edges, porosity, deviation",
+                       description="Read a STEP file (ours or another tool's) and check it against the lattice "
+                       "it should be: BRepCheck validity, solids, shells, free edges, faces by kind, volume "
+                       "fraction vs target, max/RMS deviation of the non-cap faces from the level surfaces, "
+                       "smallest face, largest tolerances, bounding box. Exit 1 with what failed. Parameters not "
+                       "given are taken from a tpms-cad file's header. The file's origin must be the lattice's "
+                       "corner (x = 2 pi X / L).")
+    p.add_argument("file", help="STEP file to check")
+    _add_spec_arguments(p)
+    p.set_defaults(network=None, cell_size=None)
+    p.add_argument("--tolerance", type=float, default=None,
+                   help="allowed deviation in mm (default: the header's, else 0.001 x cell size)")
+    p.add_argument("--max-fraction-error", type=float, default=0.002,
+                   help="allowed |volume fraction - target| (default 0.002)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_common(p)
+    p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser("mesh", help="tetrahedral volume mesh for FEA with gmsh (.inp, .msh, .vtu)",
+                       description="Tetrahedral mesh of a STEP solid with gmsh (its own OpenCASCADE import): "
+                       "Abaqus .inp (C3D4/C3D10, NSETs TOP, BOTTOM, LATTICE), gmsh .msh or .vtu with per-element "
+                       "quality. Reports SICN and gamma; refuses (exit 1, nothing written) a mesh with "
+                       "min SICN < 0.1 unless --force.")
+    p.add_argument("file", help="STEP file to mesh")
+    p.add_argument("-o", "--output", required=True, help="out.inp, out.msh or out.vtu")
+    p.add_argument("--size", type=float, default=None,
+                   help="largest element size in mm (default 0.1 x cell size, from the header or the box)")
+    p.add_argument("--order", type=int, default=1, choices=[1, 2], help="1: linear tets, 2: quadratic")
+    p.add_argument("--curvature", type=int, default=12,
+                   help="refine to this many elements per 2 pi of curvature radius (0 = off; default 12)")
+    p.add_argument("--cell-size", type=float, default=None, help="cell size in mm, for the default element size")
+    p.add_argument("--force", action="store_true", help="write even if the quality check fails")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    _add_common(p)
+    p.set_defaults(func=_cmd_mesh)
 
     p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
                        description="The seed's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "

@@ -12,7 +12,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from OCP.BRep import BRep_Tool
+from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepCheck import BRepCheck_Analyzer
+from OCP.Bnd import Bnd_Box
 from OCP.BRepGProp import BRepGProp
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_Plane
@@ -110,21 +112,62 @@ def _max_tolerance(shape, kind) -> float:
     return worst
 
 
-def face_sample_points(shape, deflection: float) -> list[np.ndarray]:
-    """Points inside each non-planar face: its triangulation nodes (on the face's surface)."""
+Box = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+def is_cap(face, box: Box | None, tol: float) -> bool:
+    """A planar face lying in one of the box's six planes (without a box: any planar face)."""
+    adaptor = BRepAdaptor_Surface(face)
+    if adaptor.GetType() != GeomAbs_Plane:
+        return False
+    if box is None:
+        return True
+    bb = Bnd_Box()
+    BRepBndLib.AddOptimal_s(face, bb, False, False)
+    lo, hi = bb.CornerMin(), bb.CornerMax()
+    lo, hi = (lo.X(), lo.Y(), lo.Z()), (hi.X(), hi.Y(), hi.Z())
+    for axis in range(3):
+        if hi[axis] - lo[axis] <= 2 * tol:
+            mid = 0.5 * (hi[axis] + lo[axis])
+            if min(abs(mid - box[0][axis]), abs(mid - box[1][axis])) <= 2 * tol:
+                return True
+    return False
+
+
+def _triangulation(face):
+    """(nodes as an array, the triangulation, its placement) of a meshed face, or None."""
+    loc = TopLoc_Location()
+    tri = BRep_Tool.Triangulation_s(face, loc)
+    if tri is None:
+        return None
+    trsf = loc.Transformation()
+    nodes = np.array([[p.X(), p.Y(), p.Z()] for p in
+                      (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
+    return nodes, tri, trsf
+
+
+def face_sample_points(shape, deflection: float, box: Box | None = None,
+                       tol: float = 1e-6) -> list[np.ndarray]:
+    """Points inside each non-cap face: its triangulation nodes and the surface points at the
+    (u, v) centroids of its triangles, so a flat facet is measured away from its corners too."""
     BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
     out = []
     for face in _faces(shape):
-        if BRepAdaptor_Surface(face).GetType() == GeomAbs_Plane:
+        if is_cap(face, box, tol):
             continue
-        loc = TopLoc_Location()
-        tri = BRep_Tool.Triangulation_s(face, loc)
-        if tri is None:
+        meshed = _triangulation(face)
+        if meshed is None:
             continue
-        trsf = loc.Transformation()
-        pts = np.array([[p.X(), p.Y(), p.Z()] for p in
-                        (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
-        out.append(pts)
+        nodes, tri, trsf = meshed
+        pts = [nodes]
+        if tri.HasUVNodes():
+            surf = BRepAdaptor_Surface(face)
+            uv = np.array([[q.X(), q.Y()] for q in (tri.UVNode(i) for i in range(1, tri.NbNodes() + 1))])
+            corners = np.array([tri.Triangle(k).Get() for k in range(1, tri.NbTriangles() + 1)]) - 1
+            centroids = uv[corners].mean(axis=1)
+            pts.append(np.array([[p.X(), p.Y(), p.Z()] for p in
+                                 (surf.Value(u, v).Transformed(trsf) for u, v in centroids)]))
+        out.append(np.concatenate(pts))
     return out
 
 
@@ -144,8 +187,11 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
 
 
 def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
-               levels: list[float] | None = None) -> BrepCheck:
-    """Validity, topology counts, volume, slivers, tolerances and (given F) the deviation."""
+               levels: list[float] | None = None, box: Box | None = None) -> BrepCheck:
+    """Validity, topology counts, volume, slivers, tolerances and (given F) the deviation.
+
+    The deviation is measured on every face that is not a cap on the box (given box; without
+    one, on every non-planar face), so faceted files from other tools are measured too."""
     kinds: dict[str, int] = {}
     smallest = np.inf
     for face in _faces(shape):
@@ -165,7 +211,7 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
         max_vertex_tolerance=_max_tolerance(shape, TopAbs_VERTEX),
     )
     if surface is not None and levels:
-        clouds = face_sample_points(shape, 0.02 * cell_size)
+        clouds = face_sample_points(shape, 0.02 * cell_size, box, tol=1e-6 * cell_size)
         if clouds:
             pts = np.concatenate(clouds)
             d = level_set_distance(surface, cell_size, levels, pts)
@@ -173,3 +219,41 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
             result.deviation_rms = float(np.sqrt(np.mean(d * d)))
             result.deviation_points = int(len(pts))
     return result
+
+
+def bounding_box(shape, deflection: float) -> Box:
+    """The box of the faces as bounded by their edges, from triangulation nodes (which lie on
+    the faces): not the untrimmed surfaces', not the control points', not widened by tolerances."""
+    BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
+    clouds = [m[0] for m in map(_triangulation, _faces(shape)) if m is not None]
+    if not clouds:
+        raise ValueError("the shape has no meshable faces")
+    pts = np.concatenate(clouds)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return (float(lo[0]), float(lo[1]), float(lo[2])), (float(hi[0]), float(hi[1]), float(hi[2]))
+
+
+def judge(check: BrepCheck, tolerance: float, box_volume: float, volume_fraction: float,
+          max_fraction_error: float = 0.002) -> list[str]:
+    """What failed (empty when the body is good): the product's own acceptance rules."""
+    out = []
+    if not check.valid:
+        out.append("BRepCheck invalid")
+    if check.solids == 0:
+        out.append("no solid (only faces or shells)")
+    if check.free_edges:
+        out.append(f"{check.free_edges} free edges")
+    if check.volume <= 0:
+        out.append("non-positive volume")
+    vf = check.volume / box_volume
+    if abs(vf - volume_fraction) > max_fraction_error:
+        out.append(f"volume fraction {vf:.4f} vs target {volume_fraction:.4f} "
+                   f"(allowed ±{max_fraction_error:g})")
+    if check.deviation_max is not None and check.deviation_max > tolerance:
+        out.append(f"deviation {check.deviation_max:.3g} mm > tolerance {tolerance:.3g} mm")
+    if check.max_edge_tolerance > tolerance:
+        out.append(f"edge tolerance {check.max_edge_tolerance:.3g} mm > tolerance {tolerance:.3g} mm")
+    if check.smallest_face_area < tolerance ** 2:
+        out.append(f"sliver face: smallest face area {check.smallest_face_area:.3g} mm^2 "
+                   f"< tolerance^2 = {tolerance ** 2:.3g} mm^2")
+    return out

@@ -1,0 +1,114 @@
+"""`tpms-cad check` catches what it claims: a good file passes; a removed face, a wrong
+porosity, a shifted level, a wrong cell size and a faceted export each fail for their reason."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from build123d import Solid
+from OCP.BRep import BRep_Builder
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
+from OCP.TopoDS import TopoDS_Shell
+
+from tpms_cad import build_brep, export_step, make_spec
+from tpms_cad.faceted import faceted_solid
+from tpms_cad.mesh import capped_mesh, write_stl
+from tpms_cad.stepcheck import check_step, read_step, spec_for_file
+from tpms_cad.verify import _faces
+
+EXE = [sys.executable, "-m", "tpms_cad.cli"]
+
+
+def run(*args):
+    return subprocess.run([*EXE, *args], capture_output=True, text=True, timeout=900)
+
+
+@pytest.fixture(scope="module")
+def gyroid(tmp_path_factory):
+    spec = make_spec("gyroid", porosity=0.7)
+    result = build_brep(spec)
+    path = tmp_path_factory.mktemp("check") / "gyroid.step"
+    export_step(result.shape, path, spec.describe())
+    return spec, result, path
+
+
+def test_a_good_file_passes_with_parameters_from_its_header(gyroid):
+    spec, result, path = gyroid
+    r = run("check", str(path), "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["passed"] and rep["failures"] == []
+    assert rep["valid"] and rep["solids"] == 1 and rep["free_edges"] == 0
+    assert rep["faces_by_kind"] == result.check.faces_by_kind
+    assert rep["volume_fraction"] == pytest.approx(spec.volume_fraction, abs=0.002)
+    assert rep["deviation_max_mm"] < spec.tolerance and rep["deviation_points"] > 5000
+    assert rep["bounding_box_mm"] == [pytest.approx([0, 0, 0], abs=1e-6), pytest.approx([1, 1, 1], abs=1e-6)]
+
+
+def test_a_removed_face_leaves_free_edges(gyroid, tmp_path):
+    spec, result, _ = gyroid
+    shell = TopoDS_Shell()
+    builder = BRep_Builder()
+    builder.MakeShell(shell)
+    for i, face in enumerate(_faces(result.shape.wrapped)):
+        if i != 0:
+            builder.Add(shell, face)
+    shell.Closed(False)
+    holed = tmp_path / "holed.step"
+    export_step(Solid(BRepBuilderAPI_MakeSolid(shell).Solid()), holed, spec.describe())
+    r = run("check", str(holed), "--json")
+    assert r.returncode == 1
+    rep = json.loads(r.stdout)
+    assert rep["free_edges"] >= 3
+    assert any("free edges" in f for f in rep["failures"])
+    assert "free edges" in r.stderr  # the one-line reason
+
+
+def test_a_wrong_porosity_is_reported(gyroid):
+    _, _, path = gyroid
+    r = run("check", str(path), "--porosity", "0.6", "--json")
+    assert r.returncode == 1
+    rep = json.loads(r.stdout)
+    assert rep["volume_fraction_target"] == pytest.approx(0.4)
+    assert any(f.startswith("volume fraction 0.2998 vs target 0.4000") for f in rep["failures"])
+
+
+def test_a_shifted_level_shows_as_deviation(gyroid):
+    spec, _, path = gyroid
+    shifted = spec_for_file(path, level=spec.level + 0.03)
+    res = check_step(path, shifted)
+    # the surfaces sit 0.03 / |grad F| off the requested level sets: about 4e-3 mm here
+    assert res.check.deviation_max > 3 * spec.tolerance
+    assert any(f.startswith("deviation") for f in res.failures)
+    assert check_step(path, spec_for_file(path)).failures == []
+
+
+def test_a_wrong_cell_size_is_caught_by_the_box(gyroid):
+    _, _, path = gyroid
+    res = check_step(path, spec_for_file(path, cell_size=1.25))
+    assert any("bounding box" in f and "--cell-size" in f for f in res.failures)
+
+
+def test_a_faceted_export_is_measured_on_its_facets(tmp_path):
+    """A triangle-soup STEP, like other tools export: facets count as faces, and the deviation
+    is measured at the facet centres, where the chords are farthest from the surface."""
+    spec = make_spec("primitive", porosity=0.7)
+    stl = tmp_path / "p.stl"
+    write_stl(capped_mesh(spec, 16).mesh, stl)
+    step = tmp_path / "faceted.step"
+    export_step(Solid(faceted_solid(stl)), step)
+    assert read_step(step) is not None
+    r = run("check", str(step), "--type", "P", "--porosity", "0.7", "--json")
+    rep = json.loads(r.stdout)
+    assert r.returncode == 1
+    assert set(rep["faces_by_kind"]) == {"plane"} and rep["faces"] > 1000
+    assert rep["valid"] and rep["free_edges"] == 0 and rep["solids"] == 1
+    assert rep["deviation_max_mm"] > 2 * spec.tolerance  # 16 samples per cell: chords far off
+    assert any(f.startswith("deviation") for f in rep["failures"])
+
+
+def test_check_bad_input_is_one_line():
+    r = run("check", "no-such.step", "--type", "G", "--porosity", "0.7")
+    assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
+    assert "no such file" in r.stderr

@@ -1,0 +1,121 @@
+"""gmsh volume meshes: our STEP files mesh with good tetrahedra, and the .inp / .msh / .vtu
+files read back with an independent reader (meshio) with the right elements and node sets.
+
+The full seed grid (D, G, I-WP, P x 0.5..0.9 x 2x2x2) runs in scripts/mesh_grid.py, table in
+docs/meshing.md; here a subset of types and porosities as unit cells plus one 2x2x2 lattice.
+"""
+
+import json
+import subprocess
+import sys
+
+import meshio
+import numpy as np
+import pytest
+
+from tpms_cad import build_brep, export_step, make_spec
+from tpms_cad.errors import InputError, ValidationError
+from tpms_cad.femesh import tet_mesh
+
+EXE = [sys.executable, "-m", "tpms_cad.cli"]
+
+
+def run(*args):
+    return subprocess.run([*EXE, *args], capture_output=True, text=True, timeout=900)
+
+
+def _step(tmp_path, name, porosity, cells=1):
+    spec = make_spec(name, porosity=porosity, cells=cells)
+    path = tmp_path / f"{name}.step"
+    export_step(build_brep(spec).shape, path, spec.describe())
+    return spec, path
+
+
+@pytest.mark.parametrize("name,porosity", [("diamond", 0.9), ("iwp", 0.5), ("primitive", 0.6)])
+def test_cells_mesh_with_good_tetrahedra(name, porosity, tmp_path):
+    spec, step = _step(tmp_path, name, porosity)
+    out = tmp_path / "cell.inp"
+    m = tet_mesh(step, out, cell_size=spec.cell_size)
+    assert m.sicn_min >= 0.1 and m.gamma_min > 0
+    assert m.elements > 1000 and m.volumes == 1
+    # straight-sided tets on curved sheets: the volume within a few % of the B-rep's
+    assert m.mesh_volume == pytest.approx(spec.volume_fraction * spec.box_volume, rel=0.04)
+    read = meshio.read(out)
+    assert [c.type for c in read.cells] == ["tetra"]
+    assert len(read.cells[0].data) == m.elements
+
+
+def test_inp_reads_back_with_plate_node_sets(tmp_path):
+    """The .inp holds only C3D4 tets and the TOP / BOTTOM node sets lie on z = N L and z = 0."""
+    spec, step = _step(tmp_path, "gyroid", 0.7)
+    out = tmp_path / "cell.inp"
+    r = run("mesh", str(step), "-o", str(out), "--json")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    text = out.read_text()
+    assert "type=C3D4" in text and "CPS3" not in text  # no stray surface elements for Abaqus
+    mesh = meshio.read(out)
+    assert len(mesh.cells) == 1 and mesh.cells[0].type == "tetra"
+    assert len(mesh.cells[0].data) == rep["elements"]
+    assert len(mesh.points) == rep["nodes"]
+    z = mesh.points[:, 2]
+    top, bottom = mesh.point_sets["top"], mesh.point_sets["bottom"]
+    assert len(top) == rep["groups"]["top"] > 20 and len(bottom) == rep["groups"]["bottom"] > 20
+    assert np.allclose(z[top], 1.0, atol=1e-6) and np.allclose(z[bottom], 0.0, atol=1e-6)
+    # and every node on the planes z = 0 / z = 1 is in the sets (nothing missed)
+    assert set(np.flatnonzero(np.abs(z - 1.0) < 1e-9)) <= set(top)
+    assert set(np.flatnonzero(np.abs(z) < 1e-9)) <= set(bottom)
+    assert rep["sicn_min"] >= 0.1
+
+
+def test_second_order_and_vtu(tmp_path):
+    spec, step = _step(tmp_path, "primitive", 0.8)
+    inp = tmp_path / "p2.inp"
+    m2 = tet_mesh(step, inp, order=2, cell_size=1.0)
+    read = meshio.read(inp)
+    assert read.cells[0].type == "tetra10" and len(read.cells[0].data) == m2.elements
+    assert "type=C3D10" in inp.read_text()
+    assert m2.sicn_min >= 0.1
+    vtu = tmp_path / "p.vtu"
+    m1 = tet_mesh(step, vtu, cell_size=1.0)
+    v = meshio.read(vtu)
+    sicn = v.cell_data["sicn"][0]
+    assert len(sicn) == m1.elements and sicn.min() == pytest.approx(m1.sicn_min)
+
+
+def test_lattice_mesh_shortcut(tmp_path):
+    """unitcell/lattice --mesh: STEP and mesh in one command, 2x2x2 cells, plates at z = 0, 2."""
+    step, msh = tmp_path / "l.step", tmp_path / "l.msh"
+    r = run("lattice", "--type", "primitive", "--porosity", "0.9", "--cells", "2", "-o", str(step),
+            "--mesh", str(msh), "--json")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["mesh"]["sicn_min"] >= 0.1
+    mesh = meshio.read(msh)
+    tets = sum(len(c.data) for c in mesh.cells if c.type == "tetra")
+    assert tets == rep["mesh"]["elements"]
+    assert mesh.points[:, 2].max() == pytest.approx(2.0, abs=1e-6)
+    assert set(mesh.field_data) >= {"top", "bottom", "lattice"}
+
+
+def test_a_mesh_below_the_quality_bar_is_not_written(tmp_path):
+    _, step = _step(tmp_path, "gyroid", 0.6)
+    out = tmp_path / "bad.inp"
+    with pytest.raises(ValidationError, match="SICN below 0.99"):
+        tet_mesh(step, out, cell_size=1.0, min_sicn=0.99)
+    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["gyroid.step"]
+    with pytest.raises(InputError, match="must end in"):
+        tet_mesh(step, tmp_path / "x.stl")
+
+
+@pytest.mark.parametrize("args,message", [
+    (["-o", "x.stl"], "must end in .msh or .inp or .vtu"),
+    (["-o", "x.inp", "--size", "0"], "--size must be a positive length"),
+    (["-o", "x.inp", "--curvature", "-1"], "--curvature must be from 0"),
+])
+def test_mesh_bad_input_is_one_line(args, message, tmp_path):
+    step = tmp_path / "in.step"
+    step.write_text("not a step file")
+    r = run("mesh", str(step), *[a if not a.startswith("x.") else str(tmp_path / a) for a in args])
+    assert r.returncode == 2 and message in r.stderr and r.stderr.strip().count("\n") == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.step"]

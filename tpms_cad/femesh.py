@@ -1,0 +1,240 @@
+"""Tetrahedral volume meshes for FEA with gmsh: `tpms-cad mesh`.
+
+gmsh reads the STEP with its own OpenCASCADE import (what a user's FEA pre-processor would
+do with the file), meshes it, and reports element quality. The top and bottom caps of the
+lattice box become physical groups "top" and "bottom" (the seed's compression plates, 3.9),
+the solid(s) the group "lattice". Abaqus .inp gets the tetrahedra only (C3D4 / C3D10), an
+ELSET LATTICE and NSETs TOP, BOTTOM; .msh keeps everything; .vtu (via meshio) carries the
+per-element SICN and gamma for a look in ParaView.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from .errors import InputError, ValidationError
+from .fileio import atomic_path
+from .progress import Progress
+
+MESH_SUFFIXES = (".msh", ".inp", ".vtu")
+DEFAULT_SIZE_PER_CELL = 0.1  # element size = 0.1 x cell size unless --size
+MIN_SICN = 0.1  # below this the mesh is not written unless forced (the issue's bar for our files)
+CURVATURE_ELEMENTS = 12  # elements per 2*pi of curvature radius (0: size only)
+GMSH_TET = {1: 4, 2: 11}  # gmsh element type per order: 4-node and 10-node tetrahedra
+
+
+@dataclass
+class VolumeMesh:
+    """What was meshed and how good the elements are."""
+
+    output: str
+    size: float
+    order: int
+    nodes: int
+    elements: int
+    volumes: int
+    sicn_min: float
+    sicn_mean: float
+    gamma_min: float
+    gamma_mean: float
+    poor_elements: int  # SICN below MIN_SICN
+    mesh_volume: float
+    groups: dict[str, int] = field(default_factory=dict)  # physical group -> node count
+    notes: list[str] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@contextmanager
+def _c_stdout_silenced() -> Iterator[None]:
+    """Netgen's optimiser prints to the C stdout ("BFGS update error"), which would corrupt
+    --json output: point file descriptor 1 at /dev/null for the duration."""
+    import sys
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+@contextmanager
+def _gmsh_session(threads: int = 1) -> Iterator:
+    """gmsh is one global state: initialise quietly, always finalise."""
+    import gmsh
+
+    gmsh.initialize(interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.option.setNumber("General.NumThreads", threads)
+        yield gmsh
+    finally:
+        gmsh.finalize()
+
+
+def _plate_faces(gmsh, rel_tol: float = 1e-6) -> tuple[list[int], list[int], float, float]:
+    """Planar faces with normal ±z lying in the lowest and the highest such plane."""
+    candidates = []
+    for dim, tag in gmsh.model.getEntities(2):
+        if gmsh.model.getType(dim, tag) != "Plane":
+            continue
+        umin, umax = gmsh.model.getParametrizationBounds(dim, tag)
+        mid = [(umin[0] + umax[0]) / 2, (umin[1] + umax[1]) / 2]
+        n = gmsh.model.getNormal(tag, mid)
+        if abs(abs(n[2]) - 1.0) > 1e-9:
+            continue
+        z = gmsh.model.getValue(dim, tag, mid)[2]
+        candidates.append((z, tag))
+    if not candidates:
+        return [], [], float("nan"), float("nan")
+    zs = [z for z, _ in candidates]
+    z_lo, z_hi = min(zs), max(zs)
+    tol = rel_tol * max(1.0, z_hi - z_lo)
+    bottom = [t for z, t in candidates if abs(z - z_lo) <= tol]
+    top = [t for z, t in candidates if abs(z - z_hi) <= tol]
+    return bottom, top, z_lo, z_hi
+
+
+def _tet_volume(points: np.ndarray, corners: np.ndarray) -> float:
+    a, b, c, d = (points[corners[:, k]] for k in range(4))
+    return float(np.abs(np.einsum("ij,ij->i", b - a, np.cross(c - a, d - a))).sum() / 6.0)
+
+
+def _write_vtu(gmsh, path: str, tet_type: int, sicn: np.ndarray, gamma: np.ndarray) -> None:
+    import meshio
+
+    tags, coords, _ = gmsh.model.mesh.getNodes()
+    index = np.zeros(int(tags.max()) + 1, dtype=np.int64)
+    index[tags.astype(np.int64)] = np.arange(len(tags))
+    _, _, nodes = gmsh.model.mesh.getElements(3)
+    per = 4 if tet_type == 4 else 10
+    conn = index[np.concatenate(nodes).astype(np.int64)].reshape(-1, per)
+    cell_type = "tetra" if per == 4 else "tetra10"
+    mesh = meshio.Mesh(coords.reshape(-1, 3), [(cell_type, conn)],
+                       cell_data={"sicn": [sicn], "gamma": [gamma]})
+    mesh.write(path)
+
+
+def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: float | None = None,
+             order: int = 1, cell_size: float | None = None, curvature: int = CURVATURE_ELEMENTS,
+             min_sicn: float = MIN_SICN,
+             force: bool = False, progress: Progress | None = None) -> VolumeMesh:
+    """Mesh a STEP solid with tetrahedra and write .msh / .inp / .vtu (atomically).
+
+    size defaults to 0.1 x cell_size (from the argument, else the smaller of the box's x and y
+    extent); curvature > 0 also refines where the faces bend (that many elements per 2 pi of
+    curvature radius), which keeps thin, curved sheets' volume. Raises ValidationError, writing nothing, if an element is inverted or the worst
+    SICN is below min_sicn, unless force."""
+    progress = progress or Progress.quiet()
+    out = Path(output)
+    if out.suffix.lower() not in MESH_SUFFIXES:
+        raise InputError(f"mesh output '{out}' must end in {' or '.join(MESH_SUFFIXES)}")
+    if order not in GMSH_TET:
+        raise InputError(f"--order must be 1 or 2, got {order}")
+    if size is not None and not (np.isfinite(size) and size > 0):
+        raise InputError(f"--size must be a positive length in mm, got {size:g}")
+    times: dict[str, float] = {}
+    with _gmsh_session() as gmsh:
+        t0 = time.perf_counter()
+        progress.step(f"gmsh: importing {Path(step_path).name}")
+        try:
+            gmsh.model.occ.importShapes(str(step_path))
+        except Exception as exc:  # gmsh raises a bare Exception with its last error
+            raise InputError(f"gmsh could not import '{step_path}': {exc}") from None
+        gmsh.model.occ.synchronize()
+        volumes = [tag for _, tag in gmsh.model.getEntities(3)]
+        if not volumes:
+            raise ValidationError(f"'{step_path}' has no solid for gmsh to mesh")
+        xmin, ymin, _, xmax, ymax, _ = gmsh.model.getBoundingBox(-1, -1)
+        if size is None:
+            size = DEFAULT_SIZE_PER_CELL * (cell_size if cell_size else min(xmax - xmin, ymax - ymin))
+        bottom, top, _, _ = _plate_faces(gmsh)
+        gmsh.model.addPhysicalGroup(3, volumes, name="lattice")
+        if bottom and top:
+            gmsh.model.addPhysicalGroup(2, bottom, name="bottom")
+            gmsh.model.addPhysicalGroup(2, top, name="top")
+        times["import"] = time.perf_counter() - t0
+
+        gmsh.option.setNumber("Mesh.MeshSizeMax", size)
+        gmsh.option.setNumber("Mesh.MeshSizeMin", size / 20)
+        gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", curvature)
+        # gmsh's own optimiser leaves a few flat tets (SICN 0.07 on a 2x2x2 diamond) where the
+        # cells' cut curves meet; Netgen's optimiser lifts the worst to 0.24 for ~10 % more time.
+        gmsh.option.setNumber("Mesh.OptimizeNetgen", 1)
+        gmsh.option.setNumber("Mesh.ElementOrder", 1)
+        t1 = time.perf_counter()
+        progress.step(f"gmsh: meshing surfaces (size {size:.3g} mm)")
+        with _c_stdout_silenced():
+            gmsh.model.mesh.generate(2)
+        progress.step("gmsh: meshing the volume")
+        with _c_stdout_silenced():
+            gmsh.model.mesh.generate(3)
+            if order == 2:
+                progress.step("gmsh: second-order elements")
+                gmsh.model.mesh.setOrder(2)
+        times["mesh"] = time.perf_counter() - t1
+
+        etypes, etags, enodes = gmsh.model.mesh.getElements(3)
+        tet_type = GMSH_TET[order]
+        if list(etypes) != [tet_type]:
+            raise ValidationError(f"gmsh made elements of types {list(etypes)}, expected tetrahedra only")
+        tags = etags[0]
+        sicn = np.asarray(gmsh.model.mesh.getElementQualities(tags, "minSICN"))
+        gamma = np.asarray(gmsh.model.mesh.getElementQualities(tags, "gamma"))
+        node_tags, coords, _ = gmsh.model.mesh.getNodes()
+        points = np.zeros((int(node_tags.max()) + 1, 3))
+        points[node_tags.astype(np.int64)] = coords.reshape(-1, 3)
+        per = 4 if order == 1 else 10
+        corners = enodes[0].astype(np.int64).reshape(-1, per)[:, :4]
+        groups = {}
+        for dim, ptag in gmsh.model.getPhysicalGroups():
+            name = gmsh.model.getPhysicalName(dim, ptag)
+            groups[name] = int(len(gmsh.model.mesh.getNodesForPhysicalGroup(dim, ptag)[0]))
+        result = VolumeMesh(
+            output=str(out), size=float(size), order=order, nodes=int(len(node_tags)), elements=int(len(tags)),
+            volumes=len(volumes), sicn_min=float(sicn.min()), sicn_mean=float(sicn.mean()),
+            gamma_min=float(gamma.min()), gamma_mean=float(gamma.mean()),
+            poor_elements=int((sicn < min_sicn).sum()), mesh_volume=_tet_volume(points, corners),
+            groups=groups, seconds=times,
+        )
+        if not (bottom and top):
+            result.notes.append("no planar faces normal to z: no 'top' / 'bottom' plate groups")
+        failed = mesh_failures(result, min_sicn)
+        if failed and not force:
+            raise ValidationError(f"the mesh failed its checks ({'; '.join(failed)}); nothing written "
+                                  "(--force writes it)")
+        t2 = time.perf_counter()
+        with atomic_path(out) as tmp:
+            if out.suffix.lower() == ".vtu":
+                _write_vtu(gmsh, tmp, tet_type, sicn, gamma)
+            else:
+                if out.suffix.lower() == ".inp":
+                    gmsh.option.setNumber("Mesh.SaveGroupsOfNodes", 1)  # NSET per physical group
+                    gmsh.option.setNumber("Mesh.SaveGroupsOfElements", -1000)  # only 3-D element sets
+                gmsh.write(tmp)
+        times["write"] = time.perf_counter() - t2
+    return result
+
+
+def mesh_failures(mesh: VolumeMesh, min_sicn: float = MIN_SICN) -> list[str]:
+    """Why a mesh is not fit for FEA (empty when it is)."""
+    out = []
+    if mesh.sicn_min <= 0:
+        out.append(f"inverted or flat elements (min SICN {mesh.sicn_min:.3g})")
+    elif mesh.sicn_min < min_sicn:
+        out.append(f"{mesh.poor_elements} elements with SICN below {min_sicn:g} (min {mesh.sicn_min:.3g})")
+    return out

@@ -1,0 +1,128 @@
+"""Check any STEP file against the lattice it should be: `tpms-cad check`.
+
+The file may be ours or another tool's (a faceted export, a hand-made CAD model): the same
+independent checks run on whatever OCCT reads, and the deviation is measured on every face
+that is not a cap on the lattice box, planar facets included.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from OCP.IFSelect import IFSelect_RetDone
+from OCP.STEPControl import STEPControl_Reader
+
+from .errors import InputError
+from .export import read_step_parameters
+from .spec import LatticeSpec, make_spec
+from .verify import Box, BrepCheck, bounding_box, check_brep, judge
+
+
+@dataclass
+class StepCheck:
+    """A file's measurements and what failed against its spec."""
+
+    path: str
+    spec: LatticeSpec
+    check: BrepCheck
+    box: Box
+    failures: list[str] = field(default_factory=list)
+
+    @property
+    def volume_fraction(self) -> float:
+        return self.check.volume / self.spec.box_volume
+
+    def report(self) -> dict:
+        c, s = self.check, self.spec
+        return {
+            "file": self.path, "parameters": s.describe(), "passed": not self.failures,
+            "valid": c.valid, "solids": c.solids, "shells": c.shells, "faces": c.faces,
+            "faces_by_kind": c.faces_by_kind, "free_edges": c.free_edges,
+            "volume_mm3": c.volume, "volume_fraction": self.volume_fraction,
+            "volume_fraction_target": s.volume_fraction, "porosity": 1 - self.volume_fraction,
+            "deviation_max_mm": c.deviation_max, "deviation_rms_mm": c.deviation_rms,
+            "deviation_points": c.deviation_points, "tolerance_mm": s.tolerance,
+            "smallest_face_area_mm2": c.smallest_face_area,
+            "max_edge_tolerance_mm": c.max_edge_tolerance, "max_vertex_tolerance_mm": c.max_vertex_tolerance,
+            "bounding_box_mm": [list(self.box[0]), list(self.box[1])],
+            "failures": self.failures,
+        }
+
+
+def read_step(path: str | os.PathLike):
+    """The shape in a STEP file (TopoDS_Shape); a one-line InputError if it cannot be read."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"no such file '{p}'")
+    reader = STEPControl_Reader()
+    if reader.ReadFile(str(p)) != IFSelect_RetDone:
+        raise InputError(f"'{p}' is not a readable STEP file")
+    reader.TransferRoots()
+    shape = reader.OneShape()
+    if shape is None or shape.IsNull():
+        raise InputError(f"'{p}' holds no geometry")
+    return shape
+
+
+def header_spec_arguments(path: str | os.PathLike) -> dict:
+    """make_spec arguments recorded in a tpms-cad STEP header (empty for other files)."""
+    h = read_step_parameters(path)
+    if "surface" not in h or "level" not in h:
+        return {}
+    cells = tuple(int(v) for v in h.get("cells", "[1, 1, 1]").strip("[]").split(","))
+    shape = {"equation": h["equation"]} if h["surface"] == "custom" else {"type": h["surface"]}
+    return {
+        **shape, "network": h.get("network", "sheet"),
+        "level": float(h["level"]), "cell_size": float(h.get("cell_size", 1.0)), "cells": cells,
+        "tolerance": float(h["tolerance"]) if "tolerance" in h else None,
+    }
+
+
+def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
+    """The spec to check against: what the user gave, the rest from the file's header."""
+    if not Path(path).is_file():
+        raise InputError(f"no such file '{path}'")
+    args = {k: v for k, v in given.items() if v is not None}
+    header = header_spec_arguments(path)
+    if "porosity" in args:
+        header.pop("level", None)
+    if "type" in args or "equation" in args:
+        header.pop("type", None)
+        header.pop("equation", None)
+    merged = {**header, **args}
+    if "type" not in merged and "equation" not in merged:
+        raise InputError(f"'{path}' has no tpms-cad header; say what it should be: --type and "
+                         "--porosity or --level (and --cell-size, --cells)")
+    if "porosity" not in merged and "level" not in merged:
+        raise InputError("say what the file should be: --porosity or --level")
+    return make_spec(merged.pop("type", None), **merged)
+
+
+def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:
+    """Why the file's box is not the spec's [0, N L]^3 box (a wrong cell size, count or offset)."""
+    tol = max(spec.tolerance, 1e-6 * spec.cell_size)
+    want = spec.box_size
+    for axis, name in enumerate("xyz"):
+        lo, hi = box[0][axis], box[1][axis]
+        if abs(lo) > tol or abs(hi - want[axis]) > tol:
+            return (f"bounding box {name} {lo:.6g}..{hi:.6g} mm is not the lattice box 0..{want[axis]:.6g} mm "
+                    "(check --cell-size and --cells)")
+    return None
+
+
+def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: float = 0.002) -> StepCheck:
+    """Read path and measure it against spec; .failures says what failed (empty: passed)."""
+    shape = read_step(path)
+    levels = [-spec.level, spec.level] if spec.network == "sheet" else [spec.level]
+    lattice_box: Box = ((0.0, 0.0, 0.0), spec.box_size)
+    check = check_brep(shape, spec.surface, spec.cell_size, levels, box=lattice_box)
+    box = bounding_box(shape, 0.02 * spec.cell_size)
+    failures = judge(check, spec.tolerance, spec.box_volume, spec.volume_fraction, max_fraction_error)
+    mismatch = box_mismatch(box, spec)
+    if mismatch:
+        failures.append(mismatch)
+    if check.deviation_points == 0:
+        failures.append("no face other than the box caps to measure the deviation on")
+    return StepCheck(str(path), spec, check, box, failures)
