@@ -1,8 +1,10 @@
 """B-rep solids: valid, closed, the right volume, on the level sets, re-readable, reproducible.
 
-The default run covers every type at one porosity as a unit cell plus a 2x2x2 gyroid; the
-seed's whole grid (P, G, D, I-WP x porosity 0.5 / 0.7 / 0.9 x unit cell / 2x2x2) is marked
-slow and runs in CI with the rest.
+The default run covers the seed's grid as unit cells (P, G, D, I-WP x porosity 0.5 / 0.7 /
+0.9) and 2x2x2 lattices of every type (G 0.7, P 0.5, D 0.9, I-WP 0.9 as 2x2x1). The other
+2x2x2 cases are marked slow (`pytest -m slow`, ~20 min: mostly writing and re-reading
+100-220 MB STEP files); scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
+at porosity 0.5-0.9 and tet-meshes it (docs/meshing.md).
 """
 
 import pytest
@@ -12,8 +14,9 @@ from tpms_cad import build_brep, export_step, make_spec
 from tpms_cad.export import read_step_parameters
 from tpms_cad.verify import check_brep, volume
 
-FAST = [("primitive", 0.7, 1), ("gyroid", 0.7, 1), ("diamond", 0.7, 1), ("iwp", 0.7, 1), ("gyroid", 0.7, 2)]
 GRID = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0.5, 0.7, 0.9) for n in (1, 2)]
+FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2), ("primitive", 0.5, 2), ("diamond", 0.9, 2),
+                                                  ("iwp", 0.9, (2, 2, 1))]
 SLOW = [case for case in GRID if case not in FAST]
 
 

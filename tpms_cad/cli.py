@@ -65,6 +65,11 @@ def _spec_from(args: argparse.Namespace, default_cells: int = 1):
     )
 
 
+def _title(spec) -> str:
+    return (f"{spec.network} {spec.surface.name}, porosity {spec.porosity:.2f}, "
+            f"{'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm")
+
+
 def _say(args: argparse.Namespace, text: str) -> None:
     if not getattr(args, "json", False):
         print(text)
@@ -76,6 +81,8 @@ def _cmd_stl(args: argparse.Namespace) -> int:
     from .meshopt import optimize_mesh, triangle_quality
 
     check_writable(args.output, (".stl",))
+    if args.preview:
+        check_writable(args.preview, (".png",))
     if not 8 <= args.resolution <= 400:
         raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {args.resolution}")
     progress = Progress(False if args.quiet else None)
@@ -104,6 +111,12 @@ def _cmd_stl(args: argparse.Namespace) -> int:
         raise ValidationError(f"mesh failed its checks ({', '.join(failed)}); nothing written (--force writes it)")
     write_stl(mesh, args.output, ascii=args.ascii)
     report["output"] = args.output
+    if args.preview:
+        from .preview import render_png
+
+        progress.step(f"rendering {args.preview}")
+        render_png(mesh, args.preview, title=_title(spec))
+        report["preview"] = args.preview
     if failed:
         report["flagged"] = failed
     if args.json:
@@ -138,6 +151,8 @@ def _cmd_brep(args: argparse.Namespace) -> int:
         check_writable(args.report, (".json",))
     if args.mesh:
         check_writable(args.mesh, MESH_SUFFIXES)
+    if args.preview:
+        check_writable(args.preview, (".png",))
     progress = Progress(False if args.quiet else None)
     spec = _spec_from(args, default_cells=2 if args.command == "lattice" else 1)
     if args.command == "unitcell" and spec.cells != (1, 1, 1):
@@ -157,6 +172,13 @@ def _cmd_brep(args: argparse.Namespace) -> int:
     report["seconds"]["step_write"] = time.perf_counter() - t0
     report["step_bytes"] = size
     report["output"] = args.output
+    if args.preview:
+        from .preview import render_png, shape_mesh
+
+        progress.step(f"rendering {args.preview}")
+        render_png(shape_mesh(result.shape.wrapped, 0.01 * spec.cell_size * max(spec.cells)), args.preview,
+                   title=_title(spec))
+        report["preview"] = args.preview
     if args.mesh:
         from .femesh import tet_mesh
 
@@ -260,6 +282,37 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- report -------------------------------------------------------------------------------
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .morphology import morphology
+
+    progress = Progress(False if args.quiet else None)
+    spec = _spec_from(args)
+    progress.step("measuring areas, curvatures, walls and pores")
+    m = morphology(spec)
+    if args.json:
+        print(json.dumps({"parameters": spec.describe(), **m.as_dict()}, indent=2))
+        return 0
+    um = 1000.0
+    print(f"{spec.network} {spec.surface.name}, level c = {spec.level:.6f}, {'x'.join(map(str, spec.cells))} "
+          f"cells of {spec.cell_size:g} mm")
+    print(f"  porosity            {m.porosity:.4f}   solid volume {m.solid_volume_mm3:.6g} mm^3")
+    print(f"  surface area        {m.surface_area_mm2:.6g} mm^2 (level surfaces, no box caps); "
+          f"S/V {m.surface_to_volume_per_mm:.4g} 1/mm")
+    print(f"  wall thickness      min {um * m.wall_thickness_min_mm:.0f} um, mean {um * m.wall_thickness_mean_mm:.0f} um, "
+          f"max {um * m.wall_thickness_max_mm:.0f} um")
+    print(f"  pore size           largest sphere {um * m.pore_size_max_mm:.0f} um, mean {um * m.pore_size_mean_mm:.0f} um")
+    print(f"  interconnectivity   {m.void_networks} void network(s), "
+          f"{'all open through x, y, z' if m.void_interconnected else 'NOT all open'}")
+    print(f"  mean curvature      mean {m.mean_curvature_mean:.3g} 1/mm, rms {m.mean_curvature_rms:.3g} 1/mm")
+    print(f"  Gaussian curvature  mean {m.gaussian_curvature_mean:.3g}, min {m.gaussian_curvature_min:.3g}, "
+          f"max {m.gaussian_curvature_max:.3g} 1/mm^2")
+    lo, hi = m.cell_size_for_window_mm
+    print(f"  biomedical          {m.biomedical_verdict}; cell sizes {lo:.3g}-{hi:.3g} mm give mean pores "
+          "of 100-700 um")
+    return 0
+
+
 # --- calibrate ------------------------------------------------------------------------------
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import calibrate, plot_curves, table_csv, table_text
@@ -327,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="write even if the mesh fails its checks (flagged)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("-o", "--output", required=True, help="output .stl file")
+    p.add_argument("--preview", help="also write a shaded PNG render of the result")
     _add_common(p)
     p.set_defaults(func=_cmd_stl, tolerance=None)
 
@@ -344,6 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")
         p.add_argument("-o", "--output", required=True, help="output .step file")
         p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
+        p.add_argument("--preview", help="also write a shaded PNG render of the B-rep")
         _add_common(p)
         p.set_defaults(func=_cmd_brep)
 
@@ -382,6 +437,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_common(p)
     p.set_defaults(func=_cmd_mesh)
+
+    p = sub.add_parser("report", help="morphology: porosity, surface area, walls, pores, curvature, verdict",
+                       description="Porosity, solid volume, surface area and S/V, wall thickness, pore size "
+                       "(largest inscribed sphere and mean along the void's medial axis), interconnectivity, "
+                       "mean and Gaussian curvature, and a verdict against the seed's bone-ingrowth window "
+                       "(pores 100-700 um, porosity > 50 %%) for the cell size.")
+    _add_spec_arguments(p)
+    p.add_argument("--json", action="store_true", help="print as JSON")
+    _add_common(p)
+    p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
                        description="The seed's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "

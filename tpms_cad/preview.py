@@ -41,3 +41,31 @@ def render_png(mesh: trimesh.Trimesh, path: str, title: str = "", size_px: int =
     with atomic_output(path, "wb") as fh:
         fig.savefig(fh, format="png")
     plt.close(fig)
+
+
+def shape_mesh(shape, deflection: float) -> trimesh.Trimesh:
+    """The B-rep's own triangulation (OCC BRepMesh) as one mesh, faces outward, for rendering."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.TopoDS import TopoDS
+
+    BRepMesh_IncrementalMesh(shape, deflection, False, 0.5, False)
+    verts, faces, offset = [], [], 0
+    exp = TopExp_Explorer(shape, TopAbs_FACE)
+    while exp.More():
+        face = TopoDS.Face(exp.Current())
+        exp.Next()
+        loc = TopLoc_Location()
+        tri = BRep_Tool.Triangulation_s(face, loc)
+        if tri is None:
+            continue
+        trsf = loc.Transformation()
+        verts.append([[p.X(), p.Y(), p.Z()] for p in
+                      (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
+        t = np.array([tri.Triangle(k).Get() for k in range(1, tri.NbTriangles() + 1)]) - 1 + offset
+        faces.append(t[:, ::-1] if face.Orientation() == TopAbs_REVERSED else t)
+        offset += tri.NbNodes()
+    return trimesh.Trimesh(np.concatenate(verts), np.concatenate(faces), process=False)

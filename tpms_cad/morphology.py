@@ -1,0 +1,253 @@
+"""Morphology of a TPMS cell, the numbers the seed compares before FEA (3.2, 3.8-3.10).
+
+Everything is computed from F itself, per periodic cell, not from a mesh:
+
+- surface area: exact line integrals. On lines along each axis a the roots of F = s are
+  found (sign change + Newton); each root adds |n_a| dA, and summing the three axes gives
+  the integral of n_x^2 + n_y^2 + n_z^2 = 1 over the surface, i.e. its area. The integrand
+  is continuous (no 1/|n_a| blow-up where lines graze the surface), so the midpoint rule
+  converges quickly. The same weighted roots give area means of the curvatures.
+- curvatures of the level surfaces from grad F and the Hessian (mean H, Gaussian K).
+- wall thickness of a sheet: at points of the mid-surface F = 0, the distance to F = -c plus
+  the distance to F = +c, each by Newton along grad F (the thickness along the normal).
+  For a solid network: twice the distance to the surface along the solid's skeleton.
+- pore size: distances from void voxels to a dense cloud of surface points (periodic
+  KD-tree); largest inscribed sphere = twice the largest distance (refined off the grid),
+  mean pore size = mean of twice the distance along the void's skeleton (medial axis).
+- interconnectivity: periodic components of the void, each tested for spanning all axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import ndimage
+from scipy.optimize import minimize
+from scipy.spatial import cKDTree
+
+from .connectivity import percolates
+from .spec import LatticeSpec
+from .surfaces import TWO_PI, Surface
+
+BIOMEDICAL_PORE_UM = (100.0, 700.0)  # the seed's window for bone ingrowth
+BIOMEDICAL_MIN_POROSITY = 0.5
+
+
+@dataclass
+class LevelSamples:
+    """Points on F = s with their area weights (phase units), from the axis line integrals."""
+
+    points: np.ndarray  # (k, 3) phase coordinates in [0, 2 pi)
+    weights: np.ndarray  # (k,) area element of each point
+
+    @property
+    def area(self) -> float:
+        return float(self.weights.sum())
+
+
+def level_samples(surface: Surface, level: float, n: int = 128) -> LevelSamples:
+    """Roots of F = level on n x n lines along each axis, weighted |n_a| dA (module doc)."""
+    u = (np.arange(n) + 0.5) * (TWO_PI / n)
+    t = np.arange(n) * (TWO_PI / n)
+    dt = TWO_PI / n
+    da = dt * dt
+    pts, wts = [], []
+    for axis in range(3):
+        a, b = [k for k in range(3) if k != axis]
+        coords = np.zeros((n, n, n, 3))
+        coords[..., a] = u[:, None, None]
+        coords[..., b] = u[None, :, None]
+        coords[..., axis] = t[None, None, :]
+        f = surface.value(coords[..., 0], coords[..., 1], coords[..., 2]) - level
+        nxt = np.roll(f, -1, axis=2)
+        i, j, k = np.nonzero((f <= 0) != (nxt <= 0))
+        lo = t[k]
+        f0, f1 = f[i, j, k], nxt[i, j, k]
+        s = lo + dt * f0 / (f0 - f1)
+        p = np.stack([u[i], u[j]], axis=1)
+        point = np.zeros((len(s), 3))
+        point[:, a], point[:, b] = p[:, 0], p[:, 1]
+        for _ in range(6):  # Newton along the line, kept in its bracket
+            point[:, axis] = s
+            fv = surface.value(point[:, 0], point[:, 1], point[:, 2]) - level
+            g = surface.gradient(point[:, 0], point[:, 1], point[:, 2])[:, axis]
+            step = np.divide(fv, g, out=np.zeros_like(fv), where=np.abs(g) > 1e-300)
+            s = np.clip(s - step, lo, lo + dt)
+        point[:, axis] = s
+        grad = surface.gradient(point[:, 0], point[:, 1], point[:, 2])
+        w = np.abs(grad[:, axis]) / np.maximum(np.linalg.norm(grad, axis=1), 1e-300) * da
+        pts.append(np.mod(point, TWO_PI))
+        wts.append(w)
+    return LevelSamples(np.concatenate(pts), np.concatenate(wts))
+
+
+def curvatures(surface: Surface, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean H and Gaussian K of the level surfaces through points (phase units, normal grad F)."""
+    X, Y, Z = points.T
+    g = surface.gradient(X, Y, Z)
+    h = surface.hessian(X, Y, Z)
+    g2 = np.einsum("ij,ij->i", g, g)
+    gn = np.sqrt(g2)
+    ghg = np.einsum("ij,ijk,ik->i", g, h, g)
+    trace = np.trace(h, axis1=1, axis2=2)
+    H = (ghg - g2 * trace) / (2.0 * gn ** 3)
+    adj = np.empty_like(h)  # adjugate of the Hessian
+    for r in range(3):
+        for c in range(3):
+            minor = np.delete(np.delete(h, c, axis=1), r, axis=2)
+            adj[:, r, c] = (-1) ** (r + c) * (minor[:, 0, 0] * minor[:, 1, 1] - minor[:, 0, 1] * minor[:, 1, 0])
+    K = np.einsum("ij,ijk,ik->i", g, adj, g) / g2 ** 2
+    return H, K
+
+
+def newton_distance(surface: Surface, points: np.ndarray, level: float, iterations: int = 12) -> np.ndarray:
+    """Distance (phase units) from points to F = level, moving along grad F (Newton)."""
+    p = points.copy()
+    for _ in range(iterations):
+        X, Y, Z = p.T
+        f = surface.value(X, Y, Z) - level
+        g = surface.gradient(X, Y, Z)
+        g2 = np.einsum("ij,ij->i", g, g)
+        p -= (f / np.maximum(g2, 1e-300))[:, None] * g
+    return np.linalg.norm(p - points, axis=1)
+
+
+def _periodic_components(mask: np.ndarray) -> list[np.ndarray]:
+    """Connected components of mask on the periodic grid (faces glued to their opposites)."""
+    labels, count = ndimage.label(mask)
+    parent = list(range(count + 1))
+
+    def find(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for axis in range(3):
+        first, last = np.take(labels, 0, axis=axis), np.take(labels, -1, axis=axis)
+        for x, y in set(zip(first[(first > 0) & (last > 0)].tolist(), last[(first > 0) & (last > 0)].tolist())):
+            parent[find(x)] = find(y)
+    roots = np.array([find(k) for k in range(count + 1)])
+    merged = roots[labels]
+    return [merged == r for r in np.unique(roots[1:])] if count else []
+
+
+def _skeleton_values(mask: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """values on the medial axis of mask (skeleton of the periodic mask, tiled to avoid ends)."""
+    from skimage.morphology import skeletonize
+
+    n = mask.shape[0]
+    pad = n // 4
+    tiled = np.pad(mask, pad, mode="wrap")
+    skel = skeletonize(tiled)[pad:pad + n, pad:pad + n, pad:pad + n].astype(bool)
+    return values[skel]
+
+
+@dataclass
+class Morphology:
+    """Per-cell morphology in mm (lengths), mm^2, mm^3; curvatures in 1/mm and 1/mm^2."""
+
+    surface: str
+    network: str
+    level: float
+    cell_size: float
+    cells: tuple[int, int, int]
+    porosity: float
+    solid_volume_mm3: float  # of the whole lattice
+    surface_area_mm2: float  # solid-void interface of the whole lattice (no box caps)
+    surface_to_volume_per_mm: float
+    wall_thickness_min_mm: float
+    wall_thickness_mean_mm: float
+    wall_thickness_max_mm: float
+    pore_size_max_mm: float  # diameter of the largest inscribed sphere in the void
+    pore_size_mean_mm: float  # mean inscribed diameter along the void's medial axis
+    void_networks: int
+    void_interconnected: bool  # every void network spans the cell along x, y and z
+    mean_curvature_mean: float
+    mean_curvature_rms: float
+    gaussian_curvature_mean: float
+    gaussian_curvature_min: float
+    gaussian_curvature_max: float
+    biomedical_verdict: str
+    cell_size_for_window_mm: tuple[float, float]
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _verdict(porosity: float, pore_mean_mm: float, cell_size: float) -> tuple[str, tuple[float, float]]:
+    lo, hi = BIOMEDICAL_PORE_UM
+    per_mm = pore_mean_mm / cell_size  # the pore size scales with the cell size
+    window = (lo / 1000.0 / per_mm, hi / 1000.0 / per_mm)
+    pore_um = 1000.0 * pore_mean_mm
+    problems = []
+    if porosity <= BIOMEDICAL_MIN_POROSITY:
+        problems.append(f"porosity {porosity:.2f} is not above {BIOMEDICAL_MIN_POROSITY:.2f}")
+    if not lo <= pore_um <= hi:
+        problems.append(f"mean pore size {pore_um:.0f} um is outside {lo:.0f}-{hi:.0f} um")
+    if problems:
+        return "outside the bone-ingrowth window: " + "; ".join(problems), window
+    return f"inside the bone-ingrowth window (pore {pore_um:.0f} um in {lo:.0f}-{hi:.0f} um, porosity > 50 %)", window
+
+
+def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphology:
+    """Measure spec's structure (module doc says how); totals for the whole lattice."""
+    s = spec.surface
+    scale = spec.cell_size / TWO_PI  # phase -> mm
+    cells = int(np.prod(spec.cells))
+    levels = [-spec.level, spec.level] if spec.network == "sheet" else [spec.level]
+    samples = [level_samples(s, lv, lines) for lv in levels]
+    area_phase = sum(sm.area for sm in samples)
+    cloud = np.concatenate([sm.points for sm in samples])
+    weights = np.concatenate([sm.weights for sm in samples])
+    H, K = curvatures(s, cloud)
+    H, K = H / scale, K / scale ** 2
+    wsum = weights.sum()
+
+    g = (np.arange(voxels) + 0.5) * (TWO_PI / voxels)
+    grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1)
+    F = s.value(grid[..., 0], grid[..., 1], grid[..., 2])
+    solid = (np.abs(F) <= spec.level) if spec.network == "sheet" else (F <= spec.level)
+    void = ~solid
+    tree = cKDTree(cloud, boxsize=TWO_PI + 1e-12)
+    dist = np.zeros(F.shape)
+    dist[void] = tree.query(grid[void])[0]
+
+    def clearance(p: np.ndarray) -> float:
+        return -tree.query(np.mod(p, TWO_PI))[0]
+
+    best = grid[np.unravel_index(np.argmax(dist), dist.shape)]
+    pore_max = -minimize(clearance, best, method="Nelder-Mead",
+                         options={"xatol": 1e-6, "fatol": 1e-9, "initial_simplex": best + 0.5 * (TWO_PI / voxels)
+                                  * np.vstack([np.zeros(3), np.eye(3)])}).fun
+    pore_mean = float(np.mean(_skeleton_values(void, dist)))
+
+    if spec.network == "sheet":
+        mid = level_samples(s, 0.0, lines)
+        t = newton_distance(s, mid.points, -spec.level) + newton_distance(s, mid.points, spec.level)
+        wall = (float(t.min()), float(np.sum(t * mid.weights) / mid.weights.sum()), float(t.max()))
+    else:
+        sdist = np.zeros(F.shape)
+        sdist[solid] = tree.query(grid[solid])[0]
+        t = 2.0 * _skeleton_values(solid, sdist)
+        wall = (float(t.min()), float(t.mean()), float(2.0 * sdist.max()))
+
+    components = _periodic_components(void)
+    porosity = spec.porosity
+    verdict, window = _verdict(porosity, 2.0 * pore_mean * scale, spec.cell_size)
+    return Morphology(
+        surface=s.name, network=spec.network, level=spec.level, cell_size=spec.cell_size, cells=spec.cells,
+        porosity=porosity, solid_volume_mm3=spec.volume_fraction * spec.box_volume,
+        surface_area_mm2=area_phase * scale ** 2 * cells,
+        surface_to_volume_per_mm=area_phase * scale ** 2 / (spec.volume_fraction * spec.cell_size ** 3),
+        wall_thickness_min_mm=wall[0] * scale, wall_thickness_mean_mm=wall[1] * scale,
+        wall_thickness_max_mm=wall[2] * scale,
+        pore_size_max_mm=2.0 * float(pore_max) * scale, pore_size_mean_mm=2.0 * pore_mean * scale,
+        void_networks=len(components), void_interconnected=bool(components) and all(percolates(np.tile(c, (2, 2, 2))) for c in components),
+        mean_curvature_mean=float(np.sum(H * weights) / wsum),
+        mean_curvature_rms=float(np.sqrt(np.sum(H * H * weights) / wsum)),
+        gaussian_curvature_mean=float(np.sum(K * weights) / wsum),
+        gaussian_curvature_min=float(K.min()), gaussian_curvature_max=float(K.max()),
+        biomedical_verdict=verdict, cell_size_for_window_mm=window,
+    )
