@@ -26,6 +26,16 @@ def test_stl_command_writes_a_watertight_file(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["cell.stl"]  # no temp file left behind
 
 
+def test_stl_preview_png(tmp_path):
+    import matplotlib.pyplot as plt
+
+    out, png = tmp_path / "cell.stl", tmp_path / "cell.png"
+    r = run("stl", "--type", "D", "--porosity", "0.7", "--resolution", "16", "-o", str(out), "--preview", str(png))
+    assert r.returncode == 0, r.stderr
+    image = plt.imread(png)
+    assert image.shape[:2] == (800, 800) and image[..., :3].std() > 0.05
+
+
 def test_ascii_stl(tmp_path):
     out = tmp_path / "cell.stl"
     r = run("stl", "-t", "d", "--porosity", "0.6", "--resolution", "16", "--ascii", "-o", str(out))

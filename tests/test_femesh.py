@@ -9,6 +9,7 @@ import json
 import subprocess
 import sys
 
+import matplotlib.pyplot as plt
 import meshio
 import numpy as np
 import pytest
@@ -85,11 +86,13 @@ def test_second_order_and_vtu(tmp_path):
 
 def test_lattice_mesh_shortcut(tmp_path):
     """unitcell/lattice --mesh: STEP and mesh in one command, 2x2x2 cells, plates at z = 0, 2."""
-    step, msh = tmp_path / "l.step", tmp_path / "l.msh"
+    step, msh, png = tmp_path / "l.step", tmp_path / "l.msh", tmp_path / "l.png"
     r = run("lattice", "--type", "primitive", "--porosity", "0.9", "--cells", "2", "-o", str(step),
-            "--mesh", str(msh), "--json")
+            "--mesh", str(msh), "--preview", str(png), "--json")
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
+    image = plt.imread(png)
+    assert image.shape[:2] == (800, 800) and image[..., :3].std() > 0.05  # a picture, not a blank
     assert rep["mesh"]["sicn_min"] >= 0.1
     mesh = meshio.read(msh)
     tets = sum(len(c.data) for c in mesh.cells if c.type == "tetra")
