@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -313,6 +314,64 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- study --------------------------------------------------------------------------------
+def _porosities(text: list[str]) -> list[float]:
+    """'0.5:0.9:0.1' (start:stop:step, stop included) or a list of values."""
+    values: list[float] = []
+    for item in text:
+        if ":" in item:
+            parts = item.split(":")
+            try:
+                start, stop, step = (float(x) for x in parts) if len(parts) == 3 else (float(parts[0]), float(parts[1]), 0.1)
+            except ValueError:
+                raise InputError(f"--porosity range must be start:stop:step, got '{item}'") from None
+            if not step > 0 or stop < start:
+                raise InputError(f"--porosity range needs step > 0 and stop >= start, got '{item}'")
+            count = int(round((stop - start) / step)) + 1
+            values += [round(start + k * step, 10) for k in range(count)]
+        else:
+            try:
+                values.append(float(item))
+            except ValueError:
+                raise InputError(f"--porosity must be numbers or start:stop:step, got '{item}'") from None
+    bad = [v for v in values if not 0 < v < 1]
+    if bad:
+        raise InputError(f"--porosity values must be between 0 and 1, got {bad[0]:g}")
+    return values
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    import os
+
+    from .study import Case, run_study
+    from .surfaces import get_surface
+
+    names = [get_surface(t).name for t in args.types]
+    porosities = _porosities(args.porosity)
+    if not 1 <= args.cells <= 4:
+        raise InputError(f"--cells must be from 1 to 4 for a study, got {args.cells}")
+    if not 1 <= args.jobs <= 64:
+        raise InputError(f"--jobs must be from 1 to 64, got {args.jobs}")
+    if not args.cell_size > 0:
+        raise InputError(f"--cell-size must be > 0 mm, got {args.cell_size:g}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out '{out}' is a file; give a folder")
+    if not os.access(out if out.exists() else (out.parent if str(out.parent) else Path(".")), os.W_OK):
+        raise InputError(f"cannot write into '{out}'")
+    cases = [Case(t, p, args.cells, args.cell_size, args.network, args.stl) for t in names for p in porosities]
+    progress = Progress(False if args.quiet else None)
+    rows = run_study(cases, out, jobs=args.jobs, progress=progress)
+    failed = [r for r in rows if r.get("status") != "ok"]
+    for r in rows:
+        state = "skipped (complete)" if r.get("skipped") else r.get("status")
+        extra = r.get("error") or (f"pore {1000 * r['pore_size_mean_mm']:.0f} um, S/V {r['surface_to_volume_per_mm']:.3g} 1/mm"
+                                   if r.get("status") == "ok" else "")
+        print(f"  {r['type']:10} {r['porosity']:.2f}  {state:18} {extra}")
+    print(f"wrote {out}/study.csv, study.md, study.png, montage.png: {len(rows) - len(failed)} of {len(rows)} cases ok")
+    return 1 if failed else 0
+
+
 # --- calibrate ------------------------------------------------------------------------------
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from .calibrate import calibrate, plot_curves, table_csv, table_text
@@ -447,6 +506,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print as JSON")
     _add_common(p)
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser("study", help="the seed's parametric study: types x porosities -> STEP, table, plots",
+                       description="Every type at every porosity: STEP (and STL with --stl), a preview, the "
+                       "morphology; one CSV and Markdown table, PNG plots of each property against porosity and a "
+                       "montage of the cells. Cases run in parallel; a failed case is reported and the rest go on; "
+                       "a re-run skips cases whose outputs are complete.")
+    p.add_argument("--types", nargs="+", default=["diamond", "gyroid", "iwp", "primitive"])
+    p.add_argument("--porosity", nargs="+", default=["0.5:0.9:0.1"],
+                   help="start:stop:step (stop included) or values (default 0.5:0.9:0.1)")
+    p.add_argument("--cells", type=int, default=1, help="cells per axis, 1..4 (default 1)")
+    p.add_argument("--cell-size", type=float, default=1.0, help="cell size in mm (default 1)")
+    p.add_argument("--network", default="sheet", choices=["sheet", "solid"])
+    p.add_argument("--stl", action="store_true", help="also write each case's STL")
+    p.add_argument("--jobs", type=int, default=max(1, os.cpu_count() or 1), help="parallel cases (default: all cores)")
+    p.add_argument("--out", required=True, help="output folder")
+    _add_common(p)
+    p.set_defaults(func=_cmd_study)
 
     p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
                        description="The seed's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "

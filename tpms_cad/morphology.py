@@ -32,6 +32,7 @@ from .surfaces import TWO_PI, Surface
 
 BIOMEDICAL_PORE_UM = (100.0, 700.0)  # the seed's window for bone ingrowth
 BIOMEDICAL_MIN_POROSITY = 0.5
+MAX_VOXELS = 96  # finest voxel grid for pores (thin sheets ask for more; the dilated masks keep walls closed)
 
 
 @dataclass
@@ -205,10 +206,20 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
     H, K = H / scale, K / scale ** 2
     wsum = weights.sum()
 
+    if spec.network == "sheet":
+        mid = level_samples(s, 0.0, lines)
+        t = newton_distance(s, mid.points, -spec.level) + newton_distance(s, mid.points, spec.level)
+        sheet_wall = (float(t.min()), float(np.sum(t * mid.weights) / mid.weights.sum()), float(t.max()))
+        # a wall thinner than three voxels would leak in the voxel masks: refine the grid
+        voxels = int(min(MAX_VOXELS, max(voxels, np.ceil(2 * TWO_PI / sheet_wall[0]))))
+
     g = (np.arange(voxels) + 0.5) * (TWO_PI / voxels)
     grid = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1)
     F = s.value(grid[..., 0], grid[..., 1], grid[..., 2])
-    solid = (np.abs(F) <= spec.level) if spec.network == "sheet" else (F <= spec.level)
+    # solid voxels: those within half a voxel diagonal of the solid, so walls stay closed
+    reach = 0.5 * np.sqrt(3) * (TWO_PI / voxels) * np.linalg.norm(
+        s.gradient(grid[..., 0], grid[..., 1], grid[..., 2]), axis=-1)
+    solid = (np.abs(F) <= spec.level + reach) if spec.network == "sheet" else (F <= spec.level + reach)
     void = ~solid
     tree = cKDTree(cloud, boxsize=TWO_PI + 1e-12)
     dist = np.zeros(F.shape)
@@ -224,13 +235,12 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
     pore_mean = float(np.mean(_skeleton_values(void, dist)))
 
     if spec.network == "sheet":
-        mid = level_samples(s, 0.0, lines)
-        t = newton_distance(s, mid.points, -spec.level) + newton_distance(s, mid.points, spec.level)
-        wall = (float(t.min()), float(np.sum(t * mid.weights) / mid.weights.sum()), float(t.max()))
+        wall = sheet_wall
     else:
+        inner = F <= spec.level
         sdist = np.zeros(F.shape)
-        sdist[solid] = tree.query(grid[solid])[0]
-        t = 2.0 * _skeleton_values(solid, sdist)
+        sdist[inner] = tree.query(grid[inner])[0]
+        t = 2.0 * _skeleton_values(inner, sdist)
         wall = (float(t.min()), float(t.mean()), float(2.0 * sdist.max()))
 
     components = _periodic_components(void)

@@ -1,0 +1,194 @@
+"""The seed's parametric study in one command: types x porosities -> STEP, table, plots.
+
+Each case is independent and runs in its own process (gmsh/OCC state is per process). A
+case's outputs are complete when its JSON record exists: it is written last, atomically,
+so a re-run skips finished cases and redoes interrupted ones. A failed case is recorded
+with its error and does not stop the others.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+from .fileio import atomic_output
+from .progress import Progress
+
+COLUMNS = ["type", "porosity", "level", "status", "valid", "faces", "volume_fraction", "deviation_max_mm",
+           "step_mb", "surface_area_mm2", "surface_to_volume_per_mm", "wall_thickness_min_mm",
+           "wall_thickness_mean_mm", "pore_size_max_mm", "pore_size_mean_mm", "void_interconnected",
+           "biomedical_verdict", "seconds", "error"]
+PLOTTED = [("surface_to_volume_per_mm", "surface / volume (1/mm)"), ("wall_thickness_mean_mm", "mean wall (mm)"),
+           ("pore_size_mean_mm", "mean pore (mm)"), ("level", "level constant c")]
+
+
+@dataclass(frozen=True)
+class Case:
+    type: str
+    porosity: float
+    cells: int
+    cell_size: float
+    network: str
+    stl: bool
+
+    @property
+    def stem(self) -> str:
+        return f"{self.type}_p{round(100 * self.porosity):02d}"
+
+
+def run_case(case: Case, out: str) -> dict:
+    """Build, check, write and measure one case; never raises (errors go in the record)."""
+    import time
+
+    from .api import build_brep
+    from .export import export_step
+    from .morphology import morphology
+    from .preview import render_png, shape_mesh
+    from .spec import make_spec
+
+    folder = Path(out)
+    record: dict = {"type": case.type, "porosity": case.porosity, "status": "failed"}
+    t0 = time.perf_counter()
+    try:
+        spec = make_spec(case.type, porosity=case.porosity, cells=case.cells, cell_size=case.cell_size,
+                         network=case.network)
+        record["level"] = spec.level
+        result = build_brep(spec)
+        rep = result.report()
+        record.update(valid=rep["valid"] and rep["free_edges"] == 0, faces=rep["faces"],
+                      volume_fraction=rep["volume_fraction"], deviation_max_mm=rep["deviation_max_mm"])
+        if rep["failures"]:
+            raise RuntimeError("B-rep failed its checks: " + "; ".join(rep["failures"]))
+        record["step_mb"] = export_step(result.shape, folder / f"{case.stem}.step", spec.describe()) / 1e6
+        if case.stl:
+            from .mesh import capped_mesh, write_stl
+
+            write_stl(capped_mesh(spec).mesh, str(folder / f"{case.stem}.stl"))
+        render_png(shape_mesh(result.shape.wrapped, 0.01 * spec.cell_size * case.cells),
+                   str(folder / f"{case.stem}.png"), title=f"{case.type} {case.porosity:.2f}", size_px=400)
+        record.update({k: v for k, v in morphology(spec).as_dict().items() if k in COLUMNS})
+        record["status"] = "ok"
+    except Exception as exc:  # recorded, the study goes on
+        record["error"] = f"{type(exc).__name__}: {exc}"
+    record["seconds"] = time.perf_counter() - t0
+    with atomic_output(folder / f"{case.stem}.json", "w") as fh:
+        json.dump(record, fh, indent=2)
+    return record
+
+
+def _done(case: Case, out: Path) -> dict | None:
+    """The finished record of a case whose files are all there, else None."""
+    rec_path = out / f"{case.stem}.json"
+    if not rec_path.exists():
+        return None
+    record = json.loads(rec_path.read_text())
+    wanted = [".step", ".png"] + ([".stl"] if case.stl else [])
+    if record.get("status") != "ok" or not all((out / f"{case.stem}{ext}").exists() for ext in wanted):
+        return None
+    return record
+
+
+def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
+              progress: Progress | None = None) -> list[dict]:
+    """Run (or resume) every case; write study.csv, study.md, plots and a montage. Returns the rows."""
+    progress = progress or Progress.quiet()
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    records: dict[Case, dict] = {}
+    todo = []
+    for case in cases:
+        done = _done(case, folder)
+        if done is not None:
+            records[case] = {**done, "skipped": True}
+        else:
+            todo.append(case)
+    with progress.bar(f"study ({len(records)} done before)", total=len(todo)) as bar:
+        if jobs > 1 and len(todo) > 1:
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                futures = {pool.submit(run_case, c, str(folder)): c for c in todo}
+                for fut in as_completed(futures):
+                    records[futures[fut]] = fut.result()
+                    bar.update()
+        else:
+            for c in todo:
+                records[c] = run_case(c, str(folder))
+                bar.update()
+    rows = [records[c] for c in cases]
+    _write_tables(rows, folder)
+    _plot(rows, folder / "study.png")
+    _montage(cases, rows, folder / "montage.png")
+    return rows
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return "" if v is None else str(v)
+
+
+def _write_tables(rows: list[dict], folder: Path) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    with atomic_output(folder / "study.csv", "w") as fh:
+        fh.write(buf.getvalue())
+    md = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    md += ["| " + " | ".join(_fmt(r.get(k)) for k in COLUMNS) + " |" for r in rows]
+    with atomic_output(folder / "study.md", "w") as fh:
+        fh.write("\n".join(md) + "\n")
+
+
+def _plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(PLOTTED), figsize=(4.2 * len(PLOTTED), 3.6), dpi=100)
+    for ax, (key, label) in zip(axes, PLOTTED):
+        for name in dict.fromkeys(r["type"] for r in rows):
+            pts = sorted((r["porosity"], r[key]) for r in rows if r["type"] == name and r.get(key) is not None)
+            if pts:
+                ax.plot(*zip(*pts), marker="o", label=name)
+        ax.set_xlabel("porosity")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.tight_layout()
+    with atomic_output(path, "wb") as fh:
+        fig.savefig(fh, format="png")
+    plt.close(fig)
+
+
+def _montage(cases: list[Case], rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    types = list(dict.fromkeys(c.type for c in cases))
+    porosities = sorted(dict.fromkeys(c.porosity for c in cases))
+    fig, axes = plt.subplots(len(types), len(porosities), figsize=(2.2 * len(porosities), 2.2 * len(types)),
+                             dpi=100, squeeze=False)
+    by_key = {(c.type, c.porosity): (c, r) for c, r in zip(cases, rows)}
+    for i, t in enumerate(types):
+        for j, p in enumerate(porosities):
+            ax = axes[i][j]
+            ax.set_axis_off()
+            c, r = by_key.get((t, p), (None, None))
+            png = path.parent / f"{c.stem}.png" if c else None
+            if r and r.get("status") == "ok" and png and png.exists():
+                ax.imshow(plt.imread(png))
+            else:
+                ax.text(0.5, 0.5, "failed" if c else "", ha="center", va="center")
+            ax.set_title(f"{t} {p:.1f}", fontsize=8)
+    fig.tight_layout()
+    with atomic_output(path, "wb") as fh:
+        fig.savefig(fh, format="png")
+    plt.close(fig)
