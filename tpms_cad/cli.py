@@ -481,7 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("mesh", help="tetrahedral volume mesh for FEA with gmsh (.inp, .msh, .vtu)",
                        description="Tetrahedral mesh of a STEP solid with gmsh (its own OpenCASCADE import): "
-                       "Abaqus .inp (C3D4/C3D10, NSETs TOP, BOTTOM, LATTICE), gmsh .msh or .vtu with per-element "
+                       "Abaqus .inp (C3D4/C3D10, ELSET lattice, NSETs top, bottom, lattice), gmsh .msh or .vtu with per-element "
                        "quality. Reports SICN and gamma; refuses (exit 1, nothing written) a mesh with "
                        "min SICN < 0.1 unless --force.")
     p.add_argument("file", help="STEP file to mesh")
