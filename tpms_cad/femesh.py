@@ -86,7 +86,7 @@ def _gmsh_session(threads: int = 1) -> Iterator:
         gmsh.finalize()
 
 
-def _plate_faces(gmsh, rel_tol: float = 1e-6) -> tuple[list[int], list[int], float, float]:
+def _plate_faces(gmsh, rel_tol: float = 1e-6) -> tuple[list[int], list[int]]:
     """Planar faces with normal ±z lying in the lowest and the highest such plane."""
     candidates = []
     for dim, tag in gmsh.model.getEntities(2):
@@ -100,13 +100,13 @@ def _plate_faces(gmsh, rel_tol: float = 1e-6) -> tuple[list[int], list[int], flo
         z = gmsh.model.getValue(dim, tag, mid)[2]
         candidates.append((z, tag))
     if not candidates:
-        return [], [], float("nan"), float("nan")
+        return [], []
     zs = [z for z, _ in candidates]
     z_lo, z_hi = min(zs), max(zs)
     tol = rel_tol * max(1.0, z_hi - z_lo)
     bottom = [t for z, t in candidates if abs(z - z_lo) <= tol]
     top = [t for z, t in candidates if abs(z - z_hi) <= tol]
-    return bottom, top, z_lo, z_hi
+    return bottom, top
 
 
 def _tet_volume(points: np.ndarray, corners: np.ndarray) -> float:
@@ -162,7 +162,7 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         xmin, ymin, _, xmax, ymax, _ = gmsh.model.getBoundingBox(-1, -1)
         if size is None:
             size = DEFAULT_SIZE_PER_CELL * (cell_size if cell_size else min(xmax - xmin, ymax - ymin))
-        bottom, top, _, _ = _plate_faces(gmsh)
+        bottom, top = _plate_faces(gmsh)
         gmsh.model.addPhysicalGroup(3, volumes, name="lattice")
         if bottom and top:
             gmsh.model.addPhysicalGroup(2, bottom, name="bottom")

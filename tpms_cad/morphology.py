@@ -29,6 +29,7 @@ from scipy.spatial import cKDTree
 from .connectivity import percolates
 from .spec import LatticeSpec
 from .surfaces import TWO_PI, Surface
+from .verify import level_set_distance
 
 BIOMEDICAL_PORE_UM = (100.0, 700.0)  # the seed's window for bone ingrowth
 BIOMEDICAL_MIN_POROSITY = 0.5
@@ -100,18 +101,6 @@ def curvatures(surface: Surface, points: np.ndarray) -> tuple[np.ndarray, np.nda
             adj[:, r, c] = (-1) ** (r + c) * (minor[:, 0, 0] * minor[:, 1, 1] - minor[:, 0, 1] * minor[:, 1, 0])
     K = np.einsum("ij,ijk,ik->i", g, adj, g) / g2 ** 2
     return H, K
-
-
-def newton_distance(surface: Surface, points: np.ndarray, level: float, iterations: int = 12) -> np.ndarray:
-    """Distance (phase units) from points to F = level, moving along grad F (Newton)."""
-    p = points.copy()
-    for _ in range(iterations):
-        X, Y, Z = p.T
-        f = surface.value(X, Y, Z) - level
-        g = surface.gradient(X, Y, Z)
-        g2 = np.einsum("ij,ij->i", g, g)
-        p -= (f / np.maximum(g2, 1e-300))[:, None] * g
-    return np.linalg.norm(p - points, axis=1)
 
 
 def _periodic_components(mask: np.ndarray) -> list[np.ndarray]:
@@ -208,7 +197,9 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
 
     if spec.network == "sheet":
         mid = level_samples(s, 0.0, lines)
-        t = newton_distance(s, mid.points, -spec.level) + newton_distance(s, mid.points, spec.level)
+        # cell size 2 pi: verify's Newton projection then works in phase units
+        t = (level_set_distance(s, TWO_PI, [-spec.level], mid.points, iterations=12)
+             + level_set_distance(s, TWO_PI, [spec.level], mid.points, iterations=12))
         sheet_wall = (float(t.min()), float(np.sum(t * mid.weights) / mid.weights.sum()), float(t.max()))
         # a wall thinner than three voxels would leak in the voxel masks: refine the grid
         voxels = int(min(MAX_VOXELS, max(voxels, np.ceil(2 * TWO_PI / sheet_wall[0]))))
