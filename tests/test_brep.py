@@ -105,3 +105,26 @@ def test_solid_network_cell(name):
     assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
     assert abs(result.volume_fraction - 0.4) <= 0.002
     assert result.check.deviation_max <= spec.tolerance
+
+
+def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
+    """At porosity 0.6 the I-WP's k/8 planes meet the sheet 0.004 L from a box corner (a short
+    edge gmsh turned into SICN 0.09 tets); the skeleton takes the candidate set with the widest
+    clearance, which the search that chose the candidates puts at >= 0.0056 L."""
+    import numpy as np
+
+    from tpms_cad.brep.cells import build_skeleton, cut_planes, root_clearance
+
+    spec = make_spec("iwp", porosity=0.6)
+    sk = build_skeleton(spec)
+    n = sk.n
+    g = np.arange(n) * spec.cell_size / n
+    samples = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
+    eighths = np.array([k * n // 8 for k in range(8)] + [n])
+    assert root_clearance(samples, eighths, sk.levels) < 0.005
+    assert root_clearance(samples, sk.planes, sk.levels) > 0.0056
+    assert not np.array_equal(sk.planes, eighths)
+    # types with one plane set keep it (their geometry does not move)
+    gyroid = make_spec("gyroid", porosity=0.7)
+    assert len(cut_planes(gyroid)) == 1
+    assert list(build_skeleton(gyroid).planes) == [0, 24, 48, 72, 96]

@@ -140,41 +140,90 @@ class CellSkeleton:
         return np.arange(int(self.planes[k]), int(self.planes[k + 1]) + 1) % self.n
 
 
-# cut planes per cell (fractions of L) where every chart of the type is a disk and a height field
-DEFAULT_PLANES = {
-    "primitive": (0, 1 / 4, 1 / 2, 3 / 4),
-    "gyroid": (0, 1 / 4, 1 / 2, 3 / 4),
-    "diamond": (0, 1 / 8, 3 / 8, 5 / 8, 7 / 8),
-    "iwp": tuple(k / 8 for k in range(8)),
+# Cut planes per cell (fractions of L) where every chart of the type is a disk and a height
+# field; a type may list several sets, and each spec takes the one whose box edges the surface
+# crosses farthest from the box corners and from its other crossings (see `root_clearance`).
+# The I-WP's planes off its mirror planes 0 and 1/2 meet some level surface near-tangentially
+# at every fixed position (k/8 leaves 0.004 L at porosity 0.6, and gmsh then makes slivers);
+# the three alternatives, found by a search over 101 mirror-symmetric sets at sheet porosity
+# 0.30-0.97 and solid 0.15-0.89, keep every crossing >= 0.0056 L from its neighbours.
+DEFAULT_PLANES: dict[str, tuple[tuple[float, ...], ...]] = {
+    "primitive": ((0, 1 / 4, 1 / 2, 3 / 4),),
+    "gyroid": ((0, 1 / 4, 1 / 2, 3 / 4),),
+    "diamond": ((0, 1 / 8, 3 / 8, 5 / 8, 7 / 8),),
+    "iwp": (tuple(k / 8 for k in range(8)),
+            tuple(k / 192 for k in (0, 16, 38, 80, 96, 112, 154, 176)),
+            tuple(k / 192 for k in (0, 16, 50, 80, 96, 112, 142, 176)),
+            tuple(k / 192 for k in (0, 16, 38, 60, 96, 132, 154, 176))),
 }
 
 
-def cut_planes(spec: LatticeSpec, boxes: int | None = None) -> tuple[float, ...]:
-    """The type's default cut planes, or `boxes` uniform ones."""
+def cut_planes(spec: LatticeSpec, boxes: int | None = None) -> tuple[tuple[float, ...], ...]:
+    """The type's candidate cut-plane sets, or `boxes` uniform ones."""
     if boxes:
-        return tuple(k / boxes for k in range(boxes))
-    return DEFAULT_PLANES.get(spec.surface.name, tuple(k / 8 for k in range(8)))
+        return (tuple(k / boxes for k in range(boxes)),)
+    return DEFAULT_PLANES.get(spec.surface.name, (tuple(k / 8 for k in range(8)),))
+
+
+def root_clearance(samples: np.ndarray, planes: np.ndarray, levels: list[float]) -> float:
+    """Smallest distance (fraction of L) from a crossing of a box edge to the next crossing or
+    box corner on that edge: short B-rep edges and the slivers a mesher makes of them."""
+    n = int(planes[-1])
+    inner = planes[:-1]
+    x = np.arange(n + 1) / n
+    worst = 1.0
+    for qb in inner:
+        for qc in inner:
+            for along in (samples[:, qb, qc], samples[qb, :, qc], samples[qb, qc, :]):
+                f = np.append(along, along[0])
+                for s in levels:
+                    d = f - s
+                    k = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
+                    if k.size == 0:
+                        continue
+                    roots = x[k] - d[k] / (d[k + 1] - d[k]) / n
+                    marks = np.concatenate([roots, planes / n])
+                    is_root = np.concatenate([np.ones(roots.size, bool), np.zeros(planes.size, bool)])
+                    order = np.argsort(marks, kind="stable")
+                    gaps = np.diff(marks[order])
+                    touches = is_root[order][:-1] | is_root[order][1:]
+                    worst = min(worst, float(gaps[touches].min()))
+    return worst
 
 
 def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -> CellSkeleton:
     """Roots, face curves, box charts and cap loops of one cell (periodic template).
 
     m: uniform boxes per axis instead of the type's default planes; samples: per cell edge.
+    Of several candidate plane sets the one with the largest `root_clearance` is tried first,
+    the next if its charts are not disks.
     """
-    fractions = cut_planes(spec, m)
-    n = max(samples, 24 * len(fractions))
+    candidates = cut_planes(spec, m)
+    n = max(samples, 24 * max(len(f) for f in candidates))
     n = int(np.ceil(n / 24) * 24)  # multiples of 1/8 (and 1/6) land on samples
-    planes = np.array([int(round(f * n)) for f in fractions] + [n])
-    if np.any(np.diff(planes) < 4):
-        raise ValidationError("cut planes are too close for the sample grid")
     if spec.network == "sheet":
         levels, signs = [-spec.level, spec.level], [-1.0, 1.0]
     else:
         levels, signs = [spec.level], [1.0]
-    sk = CellSkeleton(spec, planes, levels, signs)
     delta = spec.cell_size / n
     g = np.arange(n) * delta
     samples = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
+    plane_sets = [np.array([int(round(f * n)) for f in fractions] + [n]) for fractions in candidates]
+    if any(np.any(np.diff(planes) < 4) for planes in plane_sets):
+        raise ValidationError("cut planes are too close for the sample grid")
+    if len(plane_sets) > 1:
+        clearance = [root_clearance(samples, planes, levels) for planes in plane_sets]
+        plane_sets = [plane_sets[i] for i in sorted(range(len(plane_sets)), key=lambda i: -clearance[i])]
+    for attempt, planes in enumerate(plane_sets):
+        try:
+            return _skeleton_on(CellSkeleton(spec, planes, levels, signs), samples)
+        except ValidationError:
+            if attempt == len(plane_sets) - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+def _skeleton_on(sk: CellSkeleton, samples: np.ndarray) -> CellSkeleton:
     _find_roots(sk, samples)
     _trace_curves(sk, samples)
     _find_charts(sk, samples)
