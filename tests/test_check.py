@@ -112,3 +112,12 @@ def test_check_bad_input_is_one_line():
     r = run("check", "no-such.step", "--type", "G", "--porosity", "0.7")
     assert r.returncode == 2 and r.stderr.strip().count("\n") == 0
     assert "no such file" in r.stderr
+
+
+def test_a_file_that_is_not_step_gets_our_one_line_and_nothing_else(tmp_path):
+    bad = tmp_path / "notes.step"
+    bad.write_text("these are notes, not ISO 10303-21\n")
+    r = run("check", str(bad), "--type", "G", "--porosity", "0.7")
+    assert r.returncode == 2 and "is not a readable STEP file" in r.stderr
+    assert r.stdout == ""  # OCCT's own parse errors are kept off stdout
+    assert r.stderr.strip().count("\n") == 0

@@ -22,6 +22,7 @@ import numpy as np
 from .errors import InputError, ValidationError
 from .fileio import atomic_path
 from .progress import Progress
+from .quiet import c_stdout_silenced
 
 MESH_SUFFIXES = (".msh", ".inp", ".vtu")
 DEFAULT_SIZE_PER_CELL = 0.1  # element size = 0.1 x cell size unless --size
@@ -52,24 +53,6 @@ class VolumeMesh:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-@contextmanager
-def _c_stdout_silenced() -> Iterator[None]:
-    """Netgen's optimiser prints to the C stdout ("BFGS update error"), which would corrupt
-    --json output: point file descriptor 1 at /dev/null for the duration."""
-    import sys
-
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
 
 
 @contextmanager
@@ -178,10 +161,10 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         gmsh.option.setNumber("Mesh.ElementOrder", 1)
         t1 = time.perf_counter()
         progress.step(f"gmsh: meshing surfaces (size {size:.3g} mm)")
-        with _c_stdout_silenced():
+        with c_stdout_silenced():
             gmsh.model.mesh.generate(2)
         progress.step("gmsh: meshing the volume")
-        with _c_stdout_silenced():
+        with c_stdout_silenced():
             gmsh.model.mesh.generate(3)
             if order == 2:
                 progress.step("gmsh: second-order elements")

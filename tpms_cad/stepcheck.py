@@ -16,6 +16,7 @@ from OCP.STEPControl import STEPControl_Reader
 
 from .errors import InputError
 from .export import read_step_parameters
+from .quiet import c_stdout_silenced
 from .spec import LatticeSpec, make_spec
 from .verify import Box, BrepCheck, bounding_box, check_brep, judge
 
@@ -57,7 +58,9 @@ def read_step(path: str | os.PathLike):
     if not p.is_file():
         raise InputError(f"no such file '{p}'")
     reader = STEPControl_Reader()
-    if reader.ReadFile(str(p)) != IFSelect_RetDone:
+    with c_stdout_silenced():  # OCCT prints a bad file's syntax errors; ours is the one line
+        status = reader.ReadFile(str(p))
+    if status != IFSelect_RetDone:
         raise InputError(f"'{p}' is not a readable STEP file")
     reader.TransferRoots()
     shape = reader.OneShape()
