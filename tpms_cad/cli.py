@@ -343,6 +343,8 @@ def _porosities(text: list[str]) -> list[float]:
 def _cmd_study(args: argparse.Namespace) -> int:
     import os
 
+    import shlex
+
     from .study import Case, run_study
     from .surfaces import get_surface
 
@@ -361,7 +363,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
         raise InputError(f"cannot write into '{out}'")
     cases = [Case(t, p, args.cells, args.cell_size, args.network, args.stl) for t in names for p in porosities]
     progress = Progress(False if args.quiet else None)
-    rows = run_study(cases, out, jobs=args.jobs, progress=progress)
+    command = "tpms-cad " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    rows = run_study(cases, out, jobs=args.jobs, progress=progress, command=command)
     failed = [r for r in rows if r.get("status") != "ok"]
     for r in rows:
         state = "skipped (complete)" if r.get("skipped") else r.get("status")

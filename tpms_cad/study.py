@@ -94,8 +94,11 @@ def _done(case: Case, out: Path) -> dict | None:
 
 
 def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
-              progress: Progress | None = None) -> list[dict]:
-    """Run (or resume) every case; write study.csv, study.md, plots and a montage. Returns the rows."""
+              progress: Progress | None = None, command: str | None = None) -> list[dict]:
+    """Run (or resume) every case; write study.csv, study.md, plots and a montage. Returns the rows.
+
+    command: how the study was run, written at the top of study.md so the table says where it
+    came from."""
     progress = progress or Progress.quiet()
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
@@ -119,7 +122,7 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
                 records[c] = run_case(c, str(folder))
                 bar.update()
     rows = [records[c] for c in cases]
-    _write_tables(rows, folder)
+    _write_tables(rows, folder, command)
     _plot(rows, folder / "study.png")
     _montage(cases, rows, folder / "montage.png")
     return rows
@@ -131,14 +134,25 @@ def _fmt(v) -> str:
     return "" if v is None else str(v)
 
 
-def _write_tables(rows: list[dict], folder: Path) -> None:
+def _write_tables(rows: list[dict], folder: Path, command: str | None = None) -> None:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
     writer.writeheader()
     writer.writerows(rows)
     with atomic_output(folder / "study.csv", "w") as fh:
         fh.write(buf.getvalue())
-    md = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    from datetime import datetime, timezone
+
+    from . import __version__
+
+    ok = sum(r.get("status") == "ok" for r in rows)
+    made = f"Made by `{command}`" if command else "Made by tpms-cad study"
+    md = ["# TPMS study", "",
+          f"{made} (tpms-cad {__version__}, {datetime.now(timezone.utc):%Y-%m-%d}): {ok} of {len(rows)} cases ok.",
+          "Lengths in mm; each case's STEP passed every B-rep check (validity, free edges, volume,",
+          "deviation) before its morphology was measured. Plots: `study.png`; cells: `montage.png`.", "",
+          "![properties against porosity](study.png)", "", "![the cells](montage.png)", "",
+          "| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     md += ["| " + " | ".join(_fmt(r.get(k)) for k in COLUMNS) + " |" for r in rows]
     with atomic_output(folder / "study.md", "w") as fh:
         fh.write("\n".join(md) + "\n")
