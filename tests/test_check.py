@@ -4,6 +4,7 @@ porosity, a shifted level, a wrong cell size and a faceted export each fail for 
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from build123d import Solid
@@ -44,6 +45,18 @@ def test_a_good_file_passes_with_parameters_from_its_header(gyroid):
     assert rep["volume_fraction"] == pytest.approx(spec.volume_fraction, abs=0.002)
     assert rep["deviation_max_mm"] < spec.tolerance and rep["deviation_points"] > 5000
     assert rep["bounding_box_mm"] == [pytest.approx([0, 0, 0], abs=1e-6), pytest.approx([1, 1, 1], abs=1e-6)]
+
+
+def test_the_committed_sample_step_passes_and_matches_todays_build(gyroid):
+    """samples/gyroid_p70_cell.step is what `unitcell --type gyroid --porosity 0.7` makes: it
+    passes check, and it has today's faces and volume (a stale sample fails here)."""
+    spec, result, _ = gyroid
+    sample = Path(__file__).resolve().parents[1] / "samples" / "gyroid_p70_cell.step"
+    r = run("check", str(sample), "--json")
+    assert r.returncode == 0, r.stdout + r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["passed"] and rep["faces_by_kind"] == result.check.faces_by_kind
+    assert rep["volume_fraction"] == pytest.approx(result.volume_fraction, abs=1e-9)
 
 
 def test_a_removed_face_leaves_free_edges(gyroid, tmp_path):
