@@ -253,18 +253,20 @@ def _point_on_edge(sk: CellSkeleton, edge: EdgeKey, coord: float) -> np.ndarray:
     return pt
 
 
-def all_edges(m: int):
+def template_keys(m: int):
+    """Every (axis, i, j, k) with i, j, k < m, in a fixed order: the keys of all template edges
+    (axis, p, qb, qc) and, read the other way, of all template faces (axis, q, pb, pc)."""
     for axis in range(3):
-        for p in range(m):
-            for qb in range(m):
-                for qc in range(m):
-                    yield (axis, p, qb, qc)
+        for i in range(m):
+            for j in range(m):
+                for k in range(m):
+                    yield (axis, i, j, k)
 
 
 def _find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
     delta = sk.delta
     surf, L = sk.spec.surface, sk.spec.cell_size
-    for edge in all_edges(sk.m):
+    for edge in template_keys(sk.m):
         vals = _edge_samples(sk, samples, edge)
         base = sk.node(edge[1])
         for li, s in enumerate(sk.levels):
@@ -289,14 +291,6 @@ def root_point(sk: CellSkeleton, v: VertexRef) -> np.ndarray:
 
 
 # --- curves on box faces ----------------------------------------------------------------------
-def all_faces(m: int):
-    for axis in range(3):
-        for q in range(m):
-            for pb in range(m):
-                for pc in range(m):
-                    yield (axis, q, pb, pc)
-
-
 def _norm_edge(axis: int, p: int, nodes: dict[int, int], m: int) -> tuple[EdgeKey, Offset]:
     """Template edge key and cell offset for an edge given by absolute node indices."""
     off = [0, 0, 0]
@@ -389,7 +383,7 @@ def _resample(points: np.ndarray, count: int) -> np.ndarray:
 
 def _trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
     L = sk.spec.cell_size
-    for face in all_faces(sk.m):
+    for face in template_keys(sk.m):
         arr = _face_samples(sk, samples, face)
         for li, s in enumerate(sk.levels):
             index = 0
