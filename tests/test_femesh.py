@@ -32,7 +32,8 @@ def _step(tmp_path, name, porosity, cells=1):
     return spec, path
 
 
-@pytest.mark.parametrize("name,porosity", [("diamond", 0.9), ("iwp", 0.5), ("primitive", 0.6)])
+# I-WP 0.6 is the case whose k/8 cut planes left a 4 um B-rep edge (min SICN 0.09)
+@pytest.mark.parametrize("name,porosity", [("diamond", 0.9), ("iwp", 0.6), ("primitive", 0.6)])
 def test_cells_mesh_with_good_tetrahedra(name, porosity, tmp_path):
     spec, step = _step(tmp_path, name, porosity)
     out = tmp_path / "cell.inp"
