@@ -207,16 +207,16 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -
         levels, signs = [spec.level], [1.0]
     delta = spec.cell_size / n
     g = np.arange(n) * delta
-    samples = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
+    values = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
     plane_sets = [np.array([int(round(f * n)) for f in fractions] + [n]) for fractions in candidates]
     if any(np.any(np.diff(planes) < 4) for planes in plane_sets):
         raise ValidationError("cut planes are too close for the sample grid")
     if len(plane_sets) > 1:
-        clearance = [root_clearance(samples, planes, levels) for planes in plane_sets]
+        clearance = [root_clearance(values, planes, levels) for planes in plane_sets]
         plane_sets = [plane_sets[i] for i in sorted(range(len(plane_sets)), key=lambda i: -clearance[i])]
     for attempt, planes in enumerate(plane_sets):
         try:
-            return _skeleton_on(CellSkeleton(spec, planes, levels, signs), samples)
+            return _skeleton_on(CellSkeleton(spec, planes, levels, signs), values)
         except ValidationError:
             if attempt == len(plane_sets) - 1:
                 raise
