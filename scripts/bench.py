@@ -74,7 +74,7 @@ def main() -> None:
     lines = [
         "# Benchmarks",
         "",
-        f"Made by `python scripts/bench.py {' '.join(sys.argv[1:])}`".rstrip() + f" on {datetime.now(timezone.utc):%Y-%m-%d}, "
+        f"Made by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on {datetime.now(timezone.utc):%Y-%m-%d}, "
         f"tpms-cad {__version__}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}.",
         f"{args.jobs} cases at a time, each in its own process; {wall / 60:.0f} min in all. Build = skeleton,",
