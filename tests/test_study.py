@@ -28,7 +28,8 @@ def test_study_runs_reports_failures_and_resumes(tmp_path):
         assert x["valid"] == "True" and float(x["pore_size_mean_mm"]) > 0
     table = (out / "study.md").read_text()
     assert "| primitive | 0.8 |" in table
-    assert "Made by `tpms-cad study --types P G --porosity 0.3 0.8" in table and "3 of 4 cases ok" in table
+    assert "Made by `tpms-cad study --types P G --porosity 0.3 0.8" in table
+    assert f"{len(ok)} of 4 cases ok" in table
     for png in ("study.png", "montage.png"):
         assert plt.imread(out / png)[..., :3].std() > 0.01
     again = subprocess.run(args, capture_output=True, text=True, timeout=1200)
