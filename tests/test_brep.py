@@ -128,3 +128,14 @@ def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
     gyroid = make_spec("gyroid", porosity=0.7)
     assert len(cut_planes(gyroid)) == 1
     assert list(build_skeleton(gyroid).planes) == [0, 24, 48, 72, 96]
+
+
+def test_a_thick_gyroid_sheet_falls_back_to_eighth_boxes():
+    """At porosity 0.3 a quarter-cell box holds a gyroid piece that is not a disk; the
+    skeleton then cuts at k/8 (a valid input must not fail for want of boxes)."""
+    spec = make_spec("gyroid", porosity=0.3)
+    result = build_brep(spec)
+    assert result.boxes_per_cell == 8
+    assert result.failures() == []
+    assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
+    assert result.volume_fraction == pytest.approx(0.7, abs=0.002)

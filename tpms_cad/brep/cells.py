@@ -158,6 +158,9 @@ DEFAULT_PLANES: dict[str, tuple[tuple[float, ...], ...]] = {
 }
 
 
+FALLBACK_BOXES = 8  # uniform boxes per axis tried when no plane set of the type gives disks
+
+
 def cut_planes(spec: LatticeSpec, boxes: int | None = None) -> tuple[tuple[float, ...], ...]:
     """The type's candidate cut-plane sets, or `boxes` uniform ones."""
     if boxes:
@@ -196,7 +199,7 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -
 
     m: uniform boxes per axis instead of the type's default planes; samples: per cell edge.
     Of several candidate plane sets the one with the largest `root_clearance` is tried first,
-    the next if its charts are not disks.
+    the next if its charts are not disks, and FALLBACK_BOXES uniform boxes if none gives disks.
     """
     candidates = cut_planes(spec, m)
     n = max(samples, 24 * max(len(f) for f in candidates))
@@ -218,8 +221,12 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -
         try:
             return _skeleton_on(CellSkeleton(spec, planes, levels, signs), values)
         except ValidationError:
-            if attempt == len(plane_sets) - 1:
-                raise
+            if attempt < len(plane_sets) - 1:
+                continue
+            if m is None and FALLBACK_BOXES not in {len(p) - 1 for p in plane_sets}:
+                # e.g. a thick gyroid sheet (porosity 0.3): quarter-cell boxes hold annuli
+                return build_skeleton(spec, m=FALLBACK_BOXES, samples=samples)
+            raise
     raise AssertionError("unreachable")
 
 
