@@ -23,7 +23,7 @@ def test_study_runs_reports_failures_and_resumes(tmp_path):
     assert status[("primitive", 0.8)] == "ok" and status[("gyroid", 0.8)] == "ok"
     ok = [x for x in rows if x["status"] == "ok"]
     for x in ok:
-        stem = f"{x['type']}_p80"
+        stem = f"{x['type']}_p{round(100 * float(x['porosity'])):02d}"
         assert (out / f"{stem}.step").stat().st_size > 100_000
         assert x["valid"] == "True" and float(x["pore_size_mean_mm"]) > 0
     table = (out / "study.md").read_text()

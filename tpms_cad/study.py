@@ -71,7 +71,8 @@ def run_case(case: Case, out: str) -> dict:
             write_stl(capped_mesh(spec).mesh, str(folder / f"{case.stem}.stl"))
         render_png(shape_mesh(result.shape.wrapped, 0.01 * spec.cell_size * case.cells),
                    str(folder / f"{case.stem}.png"), title=f"{case.type} {case.porosity:.2f}", size_px=400)
-        record.update({k: v for k, v in morphology(spec).as_dict().items() if k in COLUMNS})
+        # the row keeps the porosity asked for (morphology's is 1 - VF, with float noise: 0.30000000000000004)
+        record.update({k: v for k, v in morphology(spec).as_dict().items() if k in COLUMNS and k != "porosity"})
         record["status"] = "ok"
     except Exception as exc:  # recorded, the study goes on
         record["error"] = f"{type(exc).__name__}: {exc}"
