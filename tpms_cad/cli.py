@@ -342,7 +342,6 @@ def _porosities(text: list[str]) -> list[float]:
 
 def _cmd_study(args: argparse.Namespace) -> int:
     import os
-
     import shlex
 
     from .study import Case, run_study
