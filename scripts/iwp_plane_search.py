@@ -21,6 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tpms_cad import make_spec  # noqa: E402
+from tpms_cad.brep.cells import crossing_clearance  # noqa: E402
 
 N, REFINE = 192, 4  # plane grid, and samples per plane-grid step along each box edge
 
@@ -35,24 +36,14 @@ def levels() -> list[tuple[str, float, float]]:
 def min_gaps(planes: tuple[int, ...], lines: dict, x: np.ndarray, lv: list) -> np.ndarray:
     """Per level: the smallest crossing-to-neighbour gap (fraction of L) on lines along x at
     (y, z) = any two planes (the I-WP is symmetric under axis permutations)."""
-    marks_p = np.array(planes + (N,)) / N
+    corners = np.array(planes + (N,)) / N
     out = np.full(len(lv), 9.0)
     for yi in planes:
         for zi in planes:
             f = lines[(min(yi, zi), max(yi, zi))]
             for j, (net, _, c) in enumerate(lv):
                 for s in ((-c, c) if net == "sheet" else (c,)):
-                    d = f - s
-                    k = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
-                    if k.size == 0:
-                        continue
-                    roots = x[k] - d[k] * (x[k + 1] - x[k]) / (d[k + 1] - d[k])
-                    marks = np.concatenate([roots, marks_p])
-                    is_root = np.concatenate([np.ones(roots.size, bool), np.zeros(marks_p.size, bool)])
-                    order = np.argsort(marks)
-                    gaps = np.diff(marks[order])
-                    touches = is_root[order][:-1] | is_root[order][1:]
-                    out[j] = min(out[j], gaps[touches].min())
+                    out[j] = min(out[j], crossing_clearance(f, x, s, corners))
     return out
 
 

@@ -113,13 +113,12 @@ def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
     clearance, which the search that chose the candidates puts at >= 0.0056 L."""
     import numpy as np
 
-    from tpms_cad.brep.cells import build_skeleton, cut_planes, root_clearance
+    from tpms_cad.brep.cells import build_skeleton, cut_planes, root_clearance, sample_lattice
 
     spec = make_spec("iwp", porosity=0.6)
     sk = build_skeleton(spec)
     n = sk.n
-    g = np.arange(n) * spec.cell_size / n
-    samples = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
+    samples = sample_lattice(spec, n)
     eighths = np.array([k * n // 8 for k in range(8)] + [n])
     assert root_clearance(samples, eighths, sk.levels) < 0.005
     assert root_clearance(samples, sk.planes, sk.levels) > 0.0056

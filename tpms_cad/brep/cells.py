@@ -168,30 +168,41 @@ def cut_planes(spec: LatticeSpec, boxes: int | None = None) -> tuple[tuple[float
     return DEFAULT_PLANES.get(spec.surface.name, (tuple(k / 8 for k in range(8)),))
 
 
+def crossing_clearance(f: np.ndarray, x: np.ndarray, level: float, corners: np.ndarray) -> float:
+    """Smallest gap from a crossing of f = level (f sampled at x along one box-edge line) to the
+    next crossing or corner (1.0 when f never crosses)."""
+    d = f - level
+    k = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
+    if k.size == 0:
+        return 1.0
+    roots = x[k] - d[k] * (x[k + 1] - x[k]) / (d[k + 1] - d[k])
+    marks = np.concatenate([roots, corners])
+    is_root = np.concatenate([np.ones(roots.size, bool), np.zeros(corners.size, bool)])
+    order = np.argsort(marks, kind="stable")
+    gaps = np.diff(marks[order])
+    touches = is_root[order][:-1] | is_root[order][1:]
+    return float(gaps[touches].min())
+
+
 def root_clearance(samples: np.ndarray, planes: np.ndarray, levels: list[float]) -> float:
     """Smallest distance (fraction of L) from a crossing of a box edge to the next crossing or
     box corner on that edge: short B-rep edges and the slivers a mesher makes of them."""
     n = int(planes[-1])
-    inner = planes[:-1]
     x = np.arange(n + 1) / n
+    corners = planes / n
     worst = 1.0
-    for qb in inner:
-        for qc in inner:
+    for qb in planes[:-1]:
+        for qc in planes[:-1]:
             for along in (samples[:, qb, qc], samples[qb, :, qc], samples[qb, qc, :]):
                 f = np.append(along, along[0])
-                for s in levels:
-                    d = f - s
-                    k = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
-                    if k.size == 0:
-                        continue
-                    roots = x[k] - d[k] / (d[k + 1] - d[k]) / n
-                    marks = np.concatenate([roots, planes / n])
-                    is_root = np.concatenate([np.ones(roots.size, bool), np.zeros(planes.size, bool)])
-                    order = np.argsort(marks, kind="stable")
-                    gaps = np.diff(marks[order])
-                    touches = is_root[order][:-1] | is_root[order][1:]
-                    worst = min(worst, float(gaps[touches].min()))
+                worst = min([worst] + [crossing_clearance(f, x, s, corners) for s in levels])
     return worst
+
+
+def sample_lattice(spec: LatticeSpec, n: int) -> np.ndarray:
+    """F on n^3 points per cell (sample index i at i L / n): everything in the skeleton reads it."""
+    g = np.arange(n) * spec.cell_size / n
+    return spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
 
 
 def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -> CellSkeleton:
@@ -208,9 +219,7 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -
         levels, signs = [-spec.level, spec.level], [-1.0, 1.0]
     else:
         levels, signs = [spec.level], [1.0]
-    delta = spec.cell_size / n
-    g = np.arange(n) * delta
-    values = spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
+    values = sample_lattice(spec, n)
     plane_sets = [np.array([int(round(f * n)) for f in fractions] + [n]) for fractions in candidates]
     if any(np.any(np.diff(planes) < 4) for planes in plane_sets):
         raise ValidationError("cut planes are too close for the sample grid")
