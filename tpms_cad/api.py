@@ -9,18 +9,24 @@
 from __future__ import annotations
 
 import time
+
+import numpy as np
 from dataclasses import dataclass, field
 
 from build123d import Compound, Solid
 
-from .brep.assemble import as_compound, assemble_lattice
+from .brep.assemble import as_compound, assemble_lattice, fit_template
 from .brep.cells import build_skeleton
 from .errors import ValidationError
 from .progress import Progress
 from .spec import LatticeSpec, make_spec
 from .verify import BrepCheck, check_brep, judge
 
-FIT_SHARE = 0.01  # each chart within 1 % of the tolerance: then a STEP re-read keeps the volume to 1e-12 (5 %: 4e-6)
+# How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
+# each level curve CURVE_SHARE; an edge's tolerance covers the measured curve-surface gap.
+SURFACE_SHARE = 0.4
+import os
+CURVE_SHARE = float(os.environ.get("CS", "0.2"))
 
 
 @dataclass
@@ -33,7 +39,7 @@ class BrepResult:
     dropped_fragments: list[float] = field(default_factory=list)
     stage_seconds: dict[str, float] = field(default_factory=dict)
     boxes_per_cell: int = 0
-    height_grid: int = 0  # the finest height grid any chart needed
+    max_poles: int = 0  # the most poles any chart surface needed
 
     @property
     def volume_fraction(self) -> float:
@@ -59,7 +65,7 @@ class BrepResult:
             "max_edge_tolerance_mm": c.max_edge_tolerance, "max_vertex_tolerance_mm": c.max_vertex_tolerance,
             "dropped_fragments": len(self.dropped_fragments),
             "dropped_fragment_volume_mm3": sum(self.dropped_fragments),
-            "boxes_per_cell": self.boxes_per_cell, "height_grid": self.height_grid,
+            "boxes_per_cell": self.boxes_per_cell, "max_poles": self.max_poles,
             "seconds": self.stage_seconds, "failures": self.failures(),
         }
 
@@ -74,8 +80,10 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     sk = build_skeleton(spec, m=boxes)
     times["skeleton"] = time.perf_counter() - t0
     t1 = time.perf_counter()
-    asm, builder = assemble_lattice(sk, spec.cells, fit_target=FIT_SHARE * spec.tolerance,
-                                    keep_fragments=keep_fragments, progress=progress)
+    fit = fit_template(sk, CURVE_SHARE * spec.tolerance, SURFACE_SHARE * spec.tolerance, progress)
+    times["fit"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    asm, _ = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
     solids = [Solid(s) for s in asm.solids]
     if not solids:
         raise ValidationError("no solid was built")
@@ -86,8 +94,8 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
                        spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size))
     times["verify"] = time.perf_counter() - t2
-    grids = [cs.grid for cs in builder.surfaces]
-    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, max(grids))
+    poles = max(int(np.prod(cs.poles)) for cs in fit.surfaces)
+    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles)
     times["total"] = time.perf_counter() - t0
     return result
 

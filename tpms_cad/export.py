@@ -5,16 +5,29 @@ pcurves, timestamp); the header's FILE_DESCRIPTION is then replaced by the desig
 parameters so any CAD user can see what the file is (type, network, porosity, c, ...).
 
 Pcurves are written by default: without them a reader re-projects the edges and the
-re-read volume moves by up to 1e-5 (diamond cell); with them it agrees to 1e-12.
+re-read volume moves by up to 4e-4 (diamond cell); with them it agrees to 1e-11.
+
+The file's uncertainty (GLOBAL_UNCERTAINTY_ASSIGNED_CONTEXT) is the shape's largest edge
+tolerance, rounded up to one digit: STEP carries no per-edge tolerances, and OCCT's reader
+re-runs SameParameter on every edge against that value. The writer's default (an average,
+written to one digit) was below the gaps of some edges, so the reader replaced their pcurves
+(4-pole B-splines by lines) and the diamond 0.9 cell's re-read volume moved by 5e-4.
 """
 
 from __future__ import annotations
 
 import io
+import math
 import os
 import re
 
-from build123d import Shape, Unit, export_step as _bd_export_step
+from build123d import PrecisionMode, Shape, Unit, export_step as _bd_export_step
+from OCP.BRep import BRep_Tool
+from OCP.Interface import Interface_Static
+from OCP.STEPControl import STEPControl_Controller
+from OCP.TopAbs import TopAbs_EDGE
+from OCP.TopExp import TopExp_Explorer
+from OCP.TopoDS import TopoDS
 
 from . import __version__
 from .fileio import atomic_output
@@ -43,7 +56,9 @@ def export_step(shape: Shape, path: str | os.PathLike, parameters: dict | None =
     if name:
         shape.label = name
     buf = io.BytesIO()
-    _bd_export_step(shape, buf, unit=Unit.MM, write_pcurves=write_pcurves,
+    STEPControl_Controller.Init_s()  # before setting a value: a first Init resets the statics
+    Interface_Static.SetRVal_s("write.precision.val", model_uncertainty(shape.wrapped))
+    _bd_export_step(shape, buf, unit=Unit.MM, write_pcurves=write_pcurves, precision_mode=PrecisionMode.SESSION,
                     timestamp=FIXED_TIMESTAMP if reproducible else None)
     text = buf.getvalue().decode("latin-1")
     if parameters:
@@ -56,6 +71,17 @@ def export_step(shape: Shape, path: str | os.PathLike, parameters: dict | None =
     with atomic_output(path, "wb") as fh:
         fh.write(data)
     return len(data)
+
+
+def model_uncertainty(shape) -> float:
+    """The largest edge tolerance, rounded up to one significant digit (as the file holds it)."""
+    worst = 1e-7
+    exp = TopExp_Explorer(shape, TopAbs_EDGE)
+    while exp.More():
+        worst = max(worst, BRep_Tool.Tolerance_s(TopoDS.Edge(exp.Current())))
+        exp.Next()
+    unit = 10.0 ** math.floor(math.log10(worst))
+    return math.ceil(worst / unit * (1 - 1e-12)) * unit
 
 
 def read_step_parameters(path: str | os.PathLike) -> dict[str, str]:

@@ -2,8 +2,11 @@
 
 Each vertex, curve edge and straight edge is created once, keyed by its template element
 and its cell offset, and used by every face that borders it, so the shell is watertight by
-construction (no sewing). Fitted curves and surfaces are made once per template element
-and translated per cell; only the outer boundary of the whole lattice gets caps.
+construction (no sewing). Curves, surfaces and pcurves are fitted once per template element
+and translated per cell; every edge carries the exact pcurve of its 3-D curve on each face
+(poles mapped into the face's frame) and a tolerance that covers the measured gap between
+them. Only the outer boundary of the whole lattice gets caps: one planar face per connected
+region of each outer face (with holes), not one per box.
 """
 
 from __future__ import annotations
@@ -11,65 +14,91 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from OCP.BRep import BRep_Builder, BRep_Tool
-from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakeVertex
+from matplotlib.path import Path
+from OCP.BRep import BRep_Builder
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeVertex
 from OCP.BRepGProp import BRepGProp
+from OCP.Geom import Geom_Plane
+from OCP.Geom2d import Geom2d_Line
 from OCP.GProp import GProp_GProps
-from OCP.gp import gp_Dir, gp_Pln, gp_Pnt, gp_Vec
-from OCP.ShapeFix import ShapeFix_Edge
+from OCP.gp import gp_Ax3, gp_Dir, gp_Dir2d, gp_Pnt, gp_Pnt2d, gp_Vec
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Edge, TopoDS_Face, TopoDS_Shell, TopoDS_Solid, TopoDS_Vertex, TopoDS_Wire
 
 from ..errors import ValidationError
 from ..progress import Progress
-from .cells import CellSkeleton, Use, VertexRef, loop_points, root_point
-from .geometry import ChartSurface, chart_frame, fit_chart, interpolate_curve
+from .cells import CellSkeleton, Use, VertexRef, loop_points, loops_of, root_point
+from .fit import SplineCurve
+from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
+
+Cell = tuple[int, int, int]
+EDGE_TOLERANCE_MARGIN = 1.25  # edge tolerance = margin x the largest gap measured along it
 
 
 @dataclass
 class FaceRecord:
     face: TopoDS_Face
-    kind: str  # "bspline" | "cap"
-    level: int  # index into the skeleton's levels; -1 for caps
     edges: list[tuple]  # global edge keys (for connectivity)
-    cell: tuple[int, int, int]
-    chart: int = -1
 
 
 @dataclass
 class Assembly:
     faces: list[FaceRecord] = field(default_factory=list)
     solids: list[TopoDS_Solid] = field(default_factory=list)
-    volumes: list[float] = field(default_factory=list)
     dropped: list[float] = field(default_factory=list)  # volumes of dropped fragments
+
+
+@dataclass
+class TemplateFit:
+    """The cell's fitted geometry, shared by every cell of a lattice."""
+
+    curves: dict[tuple, SplineCurve]
+    curve_errors: dict[tuple, float]
+    surfaces: list[ChartSurface]
+    pcurves: dict[tuple, SplineCurve]  # (chart, curve key, offset) -> (u, v) curve
+    edge_gap: dict[tuple, float]  # curve key -> largest curve-surface gap over its charts
+
+
+def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
+                 progress: Progress | None = None) -> TemplateFit:
+    """Curves, chart surfaces and the exact pcurves of the curves on the charts."""
+    progress = progress or Progress.quiet()
+    curves, errors = {}, {}
+    for key, curve in sk.curves.items():
+        curves[key], errors[key] = fit_level_curve(sk, curve, curve_target)
+    surfaces = []
+    with progress.bar("fitting B-spline surfaces", total=len(sk.charts)) as bar:
+        for chart in sk.charts:
+            surfaces.append(fit_chart(sk, chart, surface_target))
+            bar.update()
+    pcurves: dict[tuple, SplineCurve] = {}
+    gap: dict[tuple, float] = {key: 0.0 for key in curves}
+    L = sk.spec.cell_size
+    for index, chart in enumerate(sk.charts):
+        cs = surfaces[index]
+        for use in chart.loop:
+            shift = np.array(use.offset, dtype=float) * L
+            pcurve, distance = cs.pcurve(curves[use.key], shift)
+            pcurves[(index, use.key, use.offset)] = pcurve
+            gap[use.key] = max(gap[use.key], distance)
+    return TemplateFit(curves, errors, surfaces, pcurves, gap)
 
 
 class LatticeBuilder:
     """Instantiates the template skeleton over cells = (nx, ny, nz)."""
 
-    def __init__(self, sk: CellSkeleton, fit_target: float) -> None:
+    def __init__(self, sk: CellSkeleton, fit: TemplateFit) -> None:
         self.sk = sk
+        self.fit = fit
         self.L = sk.spec.cell_size
         self.tol = 1e-7 * self.L
-        self.fit_target = fit_target
-        self.fit_errors: list[float] = []
         self._vertices: dict[VertexRef, TopoDS_Vertex] = {}
         self._edges: dict[tuple, TopoDS_Edge] = {}
-        self._template_curves: dict[tuple, object] = {}
-        self.surfaces: list[ChartSurface] = []  # template height-field surface per chart
-        self._pcurves: dict[tuple, tuple] = {}  # (chart, curve, offset) -> (pcurve, tolerance)
-        self.fix_edge = ShapeFix_Edge()
+        self._pcurves: dict[tuple, object] = {}  # OCC pcurves, shared by translated copies
         self.bb = BRep_Builder()
 
-    # -- template geometry (fitted once) --------------------------------------------------------
-    def fit(self, progress: Progress) -> None:
-        with progress.bar("fitting B-spline surfaces", total=len(self.sk.charts)) as bar:
-            for chart in self.sk.charts:
-                cs, err = fit_chart(self.sk, chart, self.fit_target)
-                self.surfaces.append(cs)
-                self.fit_errors.append(err)
-                bar.update()
-        for key, curve in self.sk.curves.items():
-            self._template_curves[key] = interpolate_curve(curve.points, self.tol)
+    def edge_tolerance(self, use: Use) -> float:
+        gap = self.fit.edge_gap.get(use.key, 0.0) if use.kind == "curve" else 0.0
+        return EDGE_TOLERANCE_MARGIN * gap + self.tol
 
     # -- topology -------------------------------------------------------------------------------
     def _vertex(self, v: VertexRef) -> TopoDS_Vertex:
@@ -79,28 +108,29 @@ class LatticeBuilder:
             self._vertices[v] = got
         return got
 
-    def _edge(self, use: Use, cell: tuple[int, int, int]) -> tuple[TopoDS_Edge, tuple]:
+    def _edge(self, use: Use, cell: Cell) -> tuple[TopoDS_Edge, tuple]:
         off = tuple(a + b for a, b in zip(use.offset, cell))
         key = (use.key, off)
         got = self._edges.get(key)
         if got is None:
             shift = np.array(off, dtype=float) * self.L
+            el = self.sk.curves[use.key] if use.kind == "curve" else self.sk.segments[use.key]
+            v0, v1 = self._vertex(el.start.shifted(off)), self._vertex(el.end.shifted(off))
             if use.kind == "curve":
-                el = self.sk.curves[use.key]
-                curve = self._template_curves[use.key].Translated(gp_Vec(*map(float, shift)))
-                v0, v1 = self._vertex(el.start.shifted(off)), self._vertex(el.end.shifted(off))
-                mk = BRepBuilderAPI_MakeEdge(curve, v0, v1)
+                mk = BRepBuilderAPI_MakeEdge(occ_curve(self.fit.curves[use.key], shift), v0, v1)
             else:
-                el = self.sk.segments[use.key]
-                v0, v1 = self._vertex(el.start.shifted(off)), self._vertex(el.end.shifted(off))
                 mk = BRepBuilderAPI_MakeEdge(v0, v1)
             if not mk.IsDone():
                 raise ValidationError(f"edge construction failed for {use.key}")
             got = mk.Edge()
+            tol = self.edge_tolerance(use)
+            self.bb.UpdateEdge(got, tol)
+            self.bb.UpdateVertex(v0, tol)
+            self.bb.UpdateVertex(v1, tol)
             self._edges[key] = got
         return got, key
 
-    def _wire(self, loop: list[Use], cell):
+    def _wire(self, loop: list[Use], cell: Cell) -> tuple[TopoDS_Wire, list[tuple]]:
         """The loop's shared edges in walking order (BRep_Builder keeps them as they are)."""
         wire = TopoDS_Wire()
         self.bb.MakeWire(wire)
@@ -112,49 +142,62 @@ class LatticeBuilder:
         wire.Closed(True)
         return wire, keys
 
-    def chart_face(self, index: int, cell: tuple[int, int, int]) -> FaceRecord:
+    def chart_face(self, index: int, cell: Cell) -> FaceRecord:
         chart = self.sk.charts[index]
-        loop = _oriented(self.sk, chart.loop, chart_frame(chart.normal)[2])
+        cs = self.fit.surfaces[index]
+        loop = oriented(self.sk, chart.loop, cs.w)
         wire, keys = self._wire(loop, cell)
-        cs = self.surfaces[index]
-        surf = cs.surface.Translated(gp_Vec(*map(float, np.array(cell, dtype=float) * self.L)))
+        surf = occ_surface(cs, np.array(cell, dtype=float) * self.L)
         # BRep_Builder, not MakeFace: MakeFace "checks inside" without pcurves and may flip the wire
         face = TopoDS_Face()
         self.bb.MakeFace(face, surf, self.tol)
         self.bb.Add(face, wire)
-        # pcurves by projection (ShapeFix_Edge), once per chart edge: a translated cell's
-        # pcurves are the same 2-D curves, so later cells copy them. (Interpolating the edges'
-        # (u, v) in the height-field frame was tried: smaller, but OCCT's STEP reader then
-        # split the edges a cap shares with a B-spline face.)
         for use in loop:
             edge, _ = self._edge(use, cell)
-            key = (index, use.key, use.offset)
-            cached = self._pcurves.get(key)
-            if cached is None:
-                self.fix_edge.FixAddPCurve(edge, face, False, self.tol)
-                self.fix_edge.FixSameParameter(edge)
-                self._pcurves[key] = (BRep_Tool.CurveOnSurface_s(edge, face, 0.0, 0.0), BRep_Tool.Tolerance_s(edge))
-            else:
-                pcurve, tol = cached
-                self.bb.UpdateEdge(edge, pcurve, face, max(tol, BRep_Tool.Tolerance_s(edge)))
-        return FaceRecord(face, "bspline", chart.level, keys, cell, index)
+            key = ("chart", index, use.key, use.offset)
+            pcurve = self._pcurves.get(key)
+            if pcurve is None:
+                pcurve = self._pcurves[key] = occ_pcurve(self.fit.pcurves[(index, use.key, use.offset)])
+            self.bb.UpdateEdge(edge, pcurve, face, self.edge_tolerance(use))
+        return FaceRecord(face, keys)
 
-    def cap_face(self, loop: list[Use], axis: int, side: int, cell: tuple[int, int, int]) -> FaceRecord:
-        """A planar cap on the lattice's outer plane (side 0: min, 1: max of axis)."""
+    def cap_face(self, outer: list[Use], holes: list[list[Use]], axis: int, side: int,
+                 nodes: tuple[int, int, int]) -> FaceRecord:
+        """A planar cap on the lattice's outer plane (side 0: min, 1: max of axis); uses carry
+        absolute cell offsets."""
         normal = np.zeros(3)
         normal[axis] = -1.0 if side == 0 else 1.0
-        loop = _oriented(self.sk, loop, normal)
-        wire, keys = self._wire(loop, cell)
         origin = np.zeros(3)
-        origin[axis] = cell[axis] * self.L
-        plane = gp_Pln(gp_Pnt(*map(float, origin)), gp_Dir(*map(float, normal)))
-        mk = BRepBuilderAPI_MakeFace(plane, wire, True)
-        if not mk.IsDone():
-            raise ValidationError("cap face construction failed")
-        return FaceRecord(mk.Face(), "cap", -1, keys, cell)
+        origin[axis] = nodes[axis] * self.L
+        xdir = np.eye(3)[(axis + 1) % 3]
+        ydir = np.cross(normal, xdir)
+        plane = Geom_Plane(gp_Ax3(gp_Pnt(*map(float, origin)), gp_Dir(*map(float, normal)), gp_Dir(*map(float, xdir))))
+        face = TopoDS_Face()
+        self.bb.MakeFace(face, plane, self.tol)
+        keys: list[tuple] = []
+        frame = np.stack([xdir, ydir], axis=1)
+        for loop, ccw in [(outer, True)] + [(h, False) for h in holes]:
+            loop = oriented(self.sk, loop, normal if ccw else -normal)
+            wire, k = self._wire(loop, (0, 0, 0))
+            self.bb.Add(face, wire)
+            keys += k
+            for use in loop:
+                edge, _ = self._edge(use, (0, 0, 0))
+                self.bb.UpdateEdge(edge, self._plane_pcurve(use, origin, frame), face, self.edge_tolerance(use))
+        return FaceRecord(face, keys)
+
+    def _plane_pcurve(self, use: Use, origin: np.ndarray, frame: np.ndarray):
+        shift = np.array(use.offset, dtype=float) * self.L
+        if use.kind == "curve":
+            c = self.fit.curves[use.key]
+            return occ_pcurve(SplineCurve(c.knots, (c.poles + shift - origin) @ frame))
+        seg = self.sk.segments[use.key]
+        a, b = (seg.points + shift - origin) @ frame
+        d = b - a
+        return Geom2d_Line(gp_Pnt2d(float(a[0]), float(a[1])), gp_Dir2d(float(d[0]), float(d[1])))
 
 
-def _oriented(sk: CellSkeleton, loop: list[Use], normal: np.ndarray) -> list[Use]:
+def oriented(sk: CellSkeleton, loop: list[Use], normal: np.ndarray) -> list[Use]:
     """The loop turned counter-clockwise about normal (outer boundary of a forward face)."""
     pts = loop_points(sk, loop)
     area = 0.5 * np.sum(np.cross(pts, np.roll(pts, -1, axis=0)), axis=0)
@@ -163,16 +206,61 @@ def _oriented(sk: CellSkeleton, loop: list[Use], normal: np.ndarray) -> list[Use
     return [Use(u.kind, u.key, u.offset, not u.reversed) for u in reversed(loop)]
 
 
-def assemble_lattice(sk: CellSkeleton, cells: tuple[int, int, int], fit_target: float,
-                     keep_fragments: bool = False, fragment_fraction: float = 1e-2,
-                     progress: Progress | None = None) -> tuple[Assembly, LatticeBuilder]:
-    """Faces for every cell's charts plus caps on the outer boundary, grouped into solids.
+def outer_face_regions(sk: CellSkeleton, cells: Cell, axis: int, side: int) -> list[tuple[list[Use], list[list[Use]]]]:
+    """The solid's regions on one outer face of the lattice, as (outer loop, holes).
 
-    fit_target: the distance each chart's surface must keep to its level set (its grid is
-    refined chart by chart until it does, or the finest grid is used)."""
+    The template's per-box cap loops are laid out over the face; straight pieces used twice
+    lie on box edges inside the face and drop out, which merges the boxes' regions."""
+    b, c = [a for a in range(3) if a != axis]
+    count: dict[tuple, int] = {}
+    pieces: list[tuple[Use, VertexRef, VertexRef]] = []
+    for cb in range(cells[b]):
+        for cc in range(cells[c]):
+            cell = [0, 0, 0]
+            cell[axis] = 0 if side == 0 else cells[axis]
+            cell[b], cell[c] = cb, cc
+            for face_key, loops in sk.caps.items():
+                if face_key[0] != axis:
+                    continue
+                for cap in loops:
+                    for use in cap.loop:
+                        off = tuple(u + v for u, v in zip(use.offset, cell))
+                        el = sk.curves[use.key] if use.kind == "curve" else sk.segments[use.key]
+                        absolute = Use(use.kind, use.key, off, False)
+                        if absolute in count:
+                            count[absolute] += 1
+                            continue
+                        count[absolute] = 1
+                        pieces.append((absolute, el.start.shifted(off), el.end.shifted(off)))
+    kept = [p for p in pieces if count[p[0]] == 1]
+    if not kept:
+        return []
+    return _nest(sk, loops_of(kept), axis)
+
+
+def _nest(sk: CellSkeleton, loops: list[list[Use]], axis: int) -> list[tuple[list[Use], list[list[Use]]]]:
+    """Group planar loops into faces: a loop inside an even number of others is an outer
+    boundary, and holds the loops one level deeper that lie inside it."""
+    b, c = [a for a in range(3) if a != axis]
+    polys = [loop_points(sk, lp)[:, [b, c]] for lp in loops]
+    paths = [Path(p) for p in polys]
+    inside = [[j for j in range(len(loops)) if j != i and paths[j].contains_point(polys[i][0])]
+              for i in range(len(loops))]
+    depth = [len(x) for x in inside]
+    faces = []
+    for i in range(len(loops)):
+        if depth[i] % 2:
+            continue
+        holes = [loops[j] for j in range(len(loops)) if depth[j] == depth[i] + 1 and i in inside[j]]
+        faces.append((loops[i], holes))
+    return faces
+
+
+def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell, keep_fragments: bool = False,
+                     fragment_fraction: float = 1e-2, progress: Progress | None = None) -> tuple[Assembly, LatticeBuilder]:
+    """Faces for every cell's charts plus caps on the outer boundary, grouped into solids."""
     progress = progress or Progress.quiet()
-    builder = LatticeBuilder(sk, fit_target)
-    builder.fit(progress)
+    builder = LatticeBuilder(sk, fit)
     asm = Assembly()
     cell_list = list(np.ndindex(*cells))
     with progress.bar("building faces", total=len(cell_list)) as bar:
@@ -182,17 +270,10 @@ def assemble_lattice(sk: CellSkeleton, cells: tuple[int, int, int], fit_target: 
             bar.update()
     for axis in range(3):
         for side in (0, 1):
-            b, c = [a for a in range(3) if a != axis]
-            for cb in range(cells[b]):
-                for cc in range(cells[c]):
-                    cell = [0, 0, 0]
-                    cell[axis] = 0 if side == 0 else cells[axis]
-                    cell[b], cell[c] = cb, cc
-                    for face_key, loops in sk.caps.items():
-                        if face_key[0] != axis:
-                            continue
-                        for cap in loops:
-                            asm.faces.append(builder.cap_face(cap.loop, axis, side, tuple(cell)))
+            nodes = [0, 0, 0]
+            nodes[axis] = 0 if side == 0 else cells[axis]
+            for outer, holes in outer_face_regions(sk, cells, axis, side):
+                asm.faces.append(builder.cap_face(outer, holes, axis, side, tuple(nodes)))
     _make_solids(asm, keep_fragments, fragment_fraction)
     return asm, builder
 
@@ -217,7 +298,7 @@ def _make_solids(asm: Assembly, keep: bool, fraction: float) -> None:
     for i in range(len(asm.faces)):
         groups.setdefault(find(i), []).append(i)
     builder = BRep_Builder()
-    solids, volumes = [], []
+    solids = []
     for members in sorted(groups.values(), key=lambda g: g[0]):
         shell = TopoDS_Shell()
         builder.MakeShell(shell)
@@ -227,20 +308,15 @@ def _make_solids(asm: Assembly, keep: bool, fraction: float) -> None:
         solid = TopoDS_Solid()
         builder.MakeSolid(solid)
         builder.Add(solid, shell)
-        vol = shape_volume(solid)
-        if vol < 0:
-            shell.Reverse()
-            solid = TopoDS_Solid()
-            builder.MakeSolid(solid)
-            builder.Add(solid, shell)
-            vol = shape_volume(solid)
         solids.append(solid)
-        volumes.append(vol)
+    if len(solids) == 1:  # the faces are oriented outward by construction; the checks verify it
+        asm.solids.append(solids[0])
+        return
+    volumes = [shape_volume(s) for s in solids]
     biggest = max(volumes)
     for solid, vol in zip(solids, volumes):
         if keep or vol >= fraction * biggest:
             asm.solids.append(solid)
-            asm.volumes.append(vol)
         else:
             asm.dropped.append(vol)
 

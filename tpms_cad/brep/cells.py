@@ -397,8 +397,15 @@ def _resample(points: np.ndarray, count: int) -> np.ndarray:
     return np.stack([np.interp(t, s, points[:, k]) for k in range(3)], axis=-1)
 
 
+def curve_sample_spacing(spec: LatticeSpec) -> float:
+    """Spacing of the exact points a level curve is fitted to: 0.008 L at the default
+    tolerance (1e-3 L), closer for tighter ones (a cubic's error falls as spacing^4)."""
+    L = spec.cell_size
+    return 0.008 * L * min(1.0, (spec.tolerance / (1e-3 * L)) ** 0.25)
+
+
 def _trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
-    L = sk.spec.cell_size
+    spacing = curve_sample_spacing(sk.spec)
     for face in template_keys(sk.m):
         arr = _face_samples(sk, samples, face)
         for li, s in enumerate(sk.levels):
@@ -411,7 +418,7 @@ def _trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
                 end = _endpoint_ref(sk, li, face, contour[-1])
                 pts = _refine_in_plane(sk, s, _face_point(sk, face, contour), face[0])
                 length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-                count = int(np.clip(np.ceil(length / (0.02 * L)), 6, 40))
+                count = int(np.clip(np.ceil(length / spacing), 12, 400))
                 pts = _refine_in_plane(sk, s, _resample(pts, count), face[0])
                 pts[0] = root_point(sk, start)
                 pts[-1] = root_point(sk, end)
@@ -434,7 +441,7 @@ def box_faces(box: tuple[int, int, int], m: int) -> list[tuple[FaceKey, Offset]]
     return out
 
 
-def _loops(uses: list[tuple[Use, VertexRef, VertexRef]]) -> list[list[Use]]:
+def loops_of(uses: list[tuple[Use, VertexRef, VertexRef]]) -> list[list[Use]]:
     """Split elements (each joining two vertices) into closed loops, walked in order."""
     at: dict[VertexRef, list[int]] = {}
     for i, (_, a, b) in enumerate(uses):
@@ -491,7 +498,7 @@ def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
         origin = np.array([sk.node(k) for k in box])
         for li, s in enumerate(sk.levels):
             uses = _box_uses(sk, box, li)
-            loops = _loops(uses) if uses else []
+            loops = loops_of(uses) if uses else []
             if not (block.min() < s < block.max()):
                 if loops:
                     raise ValidationError(f"box {box}: curves but no surface")
@@ -571,7 +578,7 @@ def _find_caps(sk: CellSkeleton) -> None:
                     for seg in _edge_segments(sk, edge):
                         uses.append((Use("segment", ("segment", edge, seg.index), off, False),
                                      seg.start.shifted(off), seg.end.shifted(off)))
-                sk.caps[face] = [CapLoop(face, loop) for loop in _loops(uses)] if uses else []
+                sk.caps[face] = [CapLoop(face, loop) for loop in loops_of(uses)] if uses else []
 
 
 def _edge_segments(sk: CellSkeleton, edge: EdgeKey) -> list[Segment]:

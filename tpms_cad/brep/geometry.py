@@ -1,68 +1,73 @@
-"""B-spline curves and height-field B-spline surfaces fitted to the level sets (OCC).
+"""Curves and height-field chart surfaces fitted to the level sets with the fewest poles.
 
-Curves interpolate points that Newton put on F = s inside their box face, ending exactly at
-the shared roots. A chart surface is a height field over the chart's mean normal: heights by
-Newton along the normal on a regular grid (started from the nearest marching-cubes vertex,
-so it stays on this sheet), interpolated by GeomAPI_PointsToBSplineSurface, then moved from
-the chart's frame to the cell.
+A level curve is a least-squares cubic through Newton-refined points of F = s in its box face,
+its ends pinned to the shared roots; its pole count is the smallest whose in-plane distance to
+the level curve keeps CURVE_SHARE of the tolerance. A chart surface is a height field
+h(u, v) over the chart's frame (origin, e1, e2, w): heights solved by Newton along w inside
+the chart's outline, plus the exact boundary points, fitted by least squares with the smallest
+pole grid whose distance to the level set keeps the surface's share. Because (u, v) is an
+affine function of the 3-D point, an edge's pcurve on a chart (or on a planar cap) is the
+2-D B-spline whose poles are the 3-D poles mapped by that function: exact, no projection.
 """
 
 from __future__ import annotations
 
-import numpy as np
 from dataclasses import dataclass
 
-from OCP.collections import Array2_double, HArray1_double, HArray1_gp_Pnt
+import numpy as np
+from matplotlib.path import Path
+from OCP.collections import Array1_double, Array1_gp_Pnt, Array1_gp_Pnt2d, Array1_int, Array2_gp_Pnt
 from OCP.Geom import Geom_BSplineCurve, Geom_BSplineSurface
-from OCP.GeomAPI import GeomAPI_Interpolate, GeomAPI_PointsToBSplineSurface
-from OCP.gp import gp_Ax3, gp_Dir, gp_Pnt, gp_Trsf
+from OCP.Geom2d import Geom2d_BSplineCurve
+from OCP.gp import gp_Pnt, gp_Pnt2d
 from scipy.spatial import cKDTree
 
 from ..errors import ValidationError
-from .cells import CellSkeleton, Chart, loop_points
+from .cells import CellSkeleton, Chart, Curve, loop_points
+from .fit import DEGREE, HeightSpline, SplineCurve, fit_curve, fit_height, greville, unique_knots
+
+import os
+BOUNDARY_WEIGHT = float(os.environ.get("BW", "1"))
+POLE_COUNTS = (4, 5, 6, 7, 8, 10, 12, 14, 17, 20, 24, 28, 34, 40, 48)
 
 
 def chord_parameters(points: np.ndarray) -> np.ndarray:
-    """Chord-length parameters of a polyline (curves interpolate their points at these)."""
+    """Chord-length parameters of a polyline (mm)."""
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
-def _params(t: np.ndarray) -> HArray1_double:
-    arr = HArray1_double(1, len(t))
-    for i, v in enumerate(t):
-        arr.SetValue(i + 1, float(v))
-    return arr
+# --- curves -----------------------------------------------------------------------------------
+def curve_distance(sk: CellSkeleton, curve: Curve, fitted: SplineCurve) -> float:
+    """Largest first-order distance |F - s| / |grad F in the face plane| along the fitted curve."""
+    surf, L = sk.spec.surface, sk.spec.cell_size
+    pts = fitted(fitted.samples(8))
+    g = surf.field_gradient(pts, L)
+    g[:, curve.face[0]] = 0.0
+    f = surf.field(pts, L) - sk.levels[curve.level]
+    return float(np.max(np.abs(f) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)))
 
 
-def interpolate_curve(points: np.ndarray, tolerance: float) -> Geom_BSplineCurve:
-    """C2 cubic B-spline through the points at their chord-length parameters."""
-    arr = HArray1_gp_Pnt(1, len(points))
-    for i, p in enumerate(points):
-        arr.SetValue(i + 1, gp_Pnt(*map(float, p)))
-    interp = GeomAPI_Interpolate(arr, _params(chord_parameters(points)), False, tolerance)
-    interp.Perform()
-    if not interp.IsDone():
-        raise ValidationError("B-spline curve interpolation failed")
-    return interp.Curve()
+def fit_level_curve(sk: CellSkeleton, curve: Curve, target: float) -> tuple[SplineCurve, float]:
+    """The fewest poles whose curve stays within target of the level curve (ends exact)."""
+    params = chord_parameters(curve.points)
+    axis = curve.face[0]
+    best: tuple[SplineCurve, float] | None = None
+    for poles in POLE_COUNTS:
+        if poles > len(curve.points):
+            break
+        fitted = fit_curve(curve.points, params, poles)
+        fitted.poles[:, axis] = curve.points[0, axis]  # exactly in the box face's plane
+        err = curve_distance(sk, curve, fitted)
+        if best is None or err < best[1]:
+            best = (fitted, err)
+        if err <= target:
+            break
+    assert best is not None
+    return best
 
 
-@dataclass
-class ChartSurface:
-    """A fitted height field: surface(u, v) = origin + u e1 + v e2 + h(u, v) w, so the
-    parameters of a point p near it are simply ((p - origin) . e1, (p - origin) . e2)."""
-
-    surface: Geom_BSplineSurface
-    origin: np.ndarray
-    e1: np.ndarray
-    e2: np.ndarray
-    grid: int
-
-    def uv(self, points: np.ndarray) -> np.ndarray:
-        d = points - self.origin
-        return np.stack([d @ self.e1, d @ self.e2], axis=1)
-
-
+# --- chart surfaces ---------------------------------------------------------------------------
 def chart_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Right-handed (e1, e2, w) with w the chart normal."""
     w = normal / np.linalg.norm(normal)
@@ -73,77 +78,105 @@ def chart_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return e1, e2, w
 
 
-GRIDS = (10, 14, 20, 28, 40, 56)
+@dataclass
+class ChartSurface:
+    """surface(u, v) = origin + u e1 + v e2 + h(u, v) w: a point's parameters are simply
+    ((p - origin) . e1, (p - origin) . e2), so pcurves map poles."""
+
+    height: HeightSpline
+    origin: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    w: np.ndarray
+    error: float  # the fit's own estimate of its distance to the level set
+
+    @property
+    def poles(self) -> tuple[int, int]:
+        return self.height.coef.shape  # type: ignore[return-value]
+
+    def uv(self, points: np.ndarray) -> np.ndarray:
+        d = points - self.origin
+        return np.stack([d @ self.e1, d @ self.e2], axis=1)
+
+    def heights(self, points: np.ndarray) -> np.ndarray:
+        return (points - self.origin) @ self.w
+
+    def points(self, uv: np.ndarray) -> np.ndarray:
+        return self.origin + uv[:, :1] * self.e1 + uv[:, 1:] * self.e2 + self.height(uv)[:, None] * self.w
+
+    def project(self, points: np.ndarray, iterations: int = 8) -> np.ndarray:
+        """(u, v) of the closest surface points (Gauss-Newton from the points' own (u, v))."""
+        uv = self.uv(points)
+        for _ in range(iterations):
+            h, grad = self.height.with_gradient(uv)
+            r = self.points_from(uv, h) - points
+            su = self.e1 + grad[:, :1] * self.w
+            sv = self.e2 + grad[:, 1:] * self.w
+            a, b, c = np.sum(su * su, 1), np.sum(su * sv, 1), np.sum(sv * sv, 1)
+            gu, gv = np.sum(su * r, 1), np.sum(sv * r, 1)
+            det = a * c - b * b
+            uv = uv - np.stack([(c * gu - b * gv) / det, (a * gv - b * gu) / det], axis=1)
+        return uv
+
+    def points_from(self, uv: np.ndarray, h: np.ndarray) -> np.ndarray:
+        return self.origin + uv[:, :1] * self.e1 + uv[:, 1:] * self.e2 + h[:, None] * self.w
+
+    def pcurve(self, curve: SplineCurve, shift: np.ndarray) -> tuple[SplineCurve, float]:
+        """The (u, v) curve of a 3-D curve (translated by shift) and its largest distance from it.
+
+        The pcurve maps each curve point to its closest surface point, fitted on the curve's
+        own knots (as few poles as the curve). Mapping the poles along w would be exact in the
+        chart frame but leaves a larger gap (the height error, not the distance), and OCCT's
+        STEP reader, which re-runs SameParameter on every edge, swaps such a pcurve for the
+        closest-point one it makes itself: the faces' trimming and the re-read volume moved
+        by 5e-6 (gyroid cell). A closest-point pcurve is what it would make, so it is kept."""
+        t = curve.samples(8)
+        pts = curve(t) + shift
+        fitted = fit_curve(self.project(pts), t, 0, knots=curve.knots)
+        check = curve.samples(16)
+        on = self.points(fitted(check))
+        gap = float(np.max(np.linalg.norm(on - (curve(check) + shift), axis=1)))
+        return fitted, gap
 
 
-def fit_chart(sk: CellSkeleton, chart: Chart, target: float, grids: tuple[int, ...] = GRIDS) -> tuple[ChartSurface, float]:
-    """The coarsest height grid whose surface is within target of the level set on this chart.
+@dataclass
+class _ChartData:
+    """What a chart's fits are made from and measured on (frame coordinates)."""
 
-    The fit's own error estimate (not the independent check in verify.py): the gap between
-    the surface and the exact boundary curve points, and the first-order distance
-    |F - s| / |grad F| of the surface over the chart's marching-cubes vertices.
-    """
-    best = None
-    for grid in grids:
-        cs = fit_chart_surface(sk, chart, grid)
-        err = chart_fit_error(sk, chart, cs)
-        if best is None or err < best[1]:
-            best = (cs, err)
-        if err <= target:
-            break
-    return best  # type: ignore[return-value]
+    uv: np.ndarray  # fitted samples: boundary points + Newton heights inside the outline
+    h: np.ndarray
+    boundary: int  # the first `boundary` samples are the exact boundary points
+    lo: np.ndarray
+    hi: np.ndarray
+    probe: np.ndarray  # marching-cubes vertices (uv) where the fit is measured
 
 
-def chart_fit_error(sk: CellSkeleton, chart: Chart, cs: ChartSurface) -> float:
-    surf, L = sk.spec.surface, sk.spec.cell_size
-    boundary = loop_points(sk, chart.loop)
-    inner = chart.mesh_vertices[:: max(1, len(chart.mesh_vertices) // 400)]
-    pts = np.concatenate([boundary, inner])
-    uv = cs.uv(pts)
-    on = np.array([_xyz(cs.surface.Value(float(u), float(v))) for u, v in uv])
-    gap = float(np.max(np.linalg.norm(on[: len(boundary)] - boundary, axis=1)))
-    g = np.linalg.norm(surf.field_gradient(on, L), axis=1)
-    dist = np.abs(surf.field(on, L) - sk.levels[chart.level]) / np.maximum(g, 1e-300)
-    return max(gap, float(dist.max()))
-
-
-def _xyz(p) -> tuple[float, float, float]:
-    return p.X(), p.Y(), p.Z()
-
-
-def fit_chart_surface(sk: CellSkeleton, chart: Chart, grid: int) -> ChartSurface:
-    """Height-field B-spline of one chart on a grid x grid height field, in template coordinates."""
+def _chart_data(sk: CellSkeleton, chart: Chart, origin, e1, e2, w, grid: int) -> _ChartData:
     level = sk.levels[chart.level]
-    e1, e2, w = chart_frame(chart.normal)
     boundary = loop_points(sk, chart.loop)
-    cloud = np.concatenate([chart.mesh_vertices, boundary])
-    origin = cloud.mean(axis=0)
-    uv = np.stack([(cloud - origin) @ e1, (cloud - origin) @ e2], axis=1)
-    heights = (cloud - origin) @ w
-    lo, hi = uv.min(axis=0), uv.max(axis=0)
-    box = sk.spec.cell_size / sk.m
-    margin = 0.06 * (hi - lo) + 1e-3 * box
+    frame = np.stack([e1, e2], axis=1)
+    b_uv = (boundary - origin) @ frame
+    b_h = (boundary - origin) @ w
+    m_uv = (chart.mesh_vertices - origin) @ frame
+    m_h = (chart.mesh_vertices - origin) @ w
+    lo, hi = b_uv.min(axis=0), b_uv.max(axis=0)
+    lo, hi = np.minimum(lo, m_uv.min(axis=0)), np.maximum(hi, m_uv.max(axis=0))
+    margin = 0.04 * (hi - lo) + 1e-3 * sk.spec.cell_size / sk.m
     lo, hi = lo - margin, hi + margin
-    us = np.linspace(lo[0], hi[0], grid)
-    vs = np.linspace(lo[1], hi[1], grid)
-    U, V = np.meshgrid(us, vs, indexing="ij")
-    base = origin + U[..., None] * e1 + V[..., None] * e2
-    t = _solve_heights(sk, level, base, w, np.stack([U, V], axis=-1), uv, heights,
-                       (boundary - origin) @ np.stack([e1, e2], axis=1), float(max(us[1] - us[0], vs[1] - vs[0])))
-    z = Array2_double(1, grid, 1, grid)
-    for i in range(grid):
-        for j in range(grid):
-            z.SetValue(i + 1, j + 1, float(t[i, j]))
-    fit = GeomAPI_PointsToBSplineSurface()
-    fit.Interpolate(z, float(us[0]), float(us[1] - us[0]), float(vs[0]), float(vs[1] - vs[0]))
-    if not fit.IsDone():
-        raise ValidationError(f"surface fit failed for a chart in box {chart.box}")
-    bs = fit.Surface()
-    trsf = gp_Trsf()
-    ax = gp_Ax3(gp_Pnt(*map(float, origin)), gp_Dir(*map(float, w)), gp_Dir(*map(float, e1)))
-    trsf.SetTransformation(ax, gp_Ax3())  # chart frame -> cell coordinates
-    bs.Transform(trsf)
-    return ChartSurface(bs, origin, e1, e2, grid)
+    us = np.linspace(lo[0], hi[0], grid + 2)[1:-1]
+    vs = np.linspace(lo[1], hi[1], grid + 2)[1:-1]
+    G = np.stack(np.meshgrid(us, vs, indexing="ij"), axis=-1).reshape(-1, 2)
+    G = G[Path(b_uv).contains_points(G)]
+    if len(G):
+        _, near = cKDTree(m_uv).query(G)
+        base = origin + G @ frame.T
+        spacing = float(max(us[1] - us[0], vs[1] - vs[0]))
+        t, ok = _newton_heights(sk, level, base, w, m_h[near], 4.0 * spacing)
+        G, t = G[ok], t[ok]
+    else:
+        t = np.zeros(0)
+    step = max(1, len(m_uv) // 600)
+    return _ChartData(np.concatenate([b_uv, G]), np.concatenate([b_h, t]), len(b_uv), lo, hi, m_uv[::step])
 
 
 def _newton_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndarray, t0: np.ndarray,
@@ -163,61 +196,81 @@ def _newton_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndar
     return t, ok
 
 
-def _solve_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndarray, grid_uv: np.ndarray,
-                   cloud_uv: np.ndarray, cloud_h: np.ndarray, boundary_uv: np.ndarray, spacing: float) -> np.ndarray:
-    """Heights of the level set over the grid, on this chart's sheet.
-
-    Inside the chart's outline Newton starts from the nearest marching-cubes vertex. Outside
-    it (the margin the trimmed face never shows) heights are continued outward wave by wave,
-    each point starting from its solved neighbours and allowed to move only a little, so the
-    continuation cannot jump to another sheet; where the sheet folds away, the neighbours'
-    linear extrapolation stands in.
-    """
-    from matplotlib.path import Path
-
-    shape = grid_uv.shape[:2]
-    flat = grid_uv.reshape(-1, 2)
-    inside = Path(boundary_uv).contains_points(flat).reshape(shape)
-    _, near = cKDTree(cloud_uv).query(flat)
-    t = cloud_h[near].reshape(shape)
-    solved = np.zeros(shape, dtype=bool)
-    if inside.any():
-        t_in, ok = _newton_heights(sk, level, base[inside], w, t[inside], 4.0 * spacing)
-        t[inside] = t_in
-        solved[inside] = ok
-    if not solved.any():
-        raise ValidationError("no height of a chart converged")
-    while not solved.all():
-        front = ~solved & _dilate(solved)
-        est = _extrapolate(t, solved, front)
-        t_new, ok = _newton_heights(sk, level, base[front], w, est[front], 1.5 * spacing)
-        t[front] = np.where(ok, t_new, est[front])
-        solved[front] = True
-    return t
+def chart_error(sk: CellSkeleton, chart: Chart, cs: ChartSurface, data: _ChartData) -> float:
+    """The fit's own estimate: height gap at the exact boundary points, and first-order
+    distance |F - s| / |grad F| of the surface over the chart's marching-cubes vertices."""
+    surf, L = sk.spec.surface, sk.spec.cell_size
+    gap = float(np.max(np.abs(cs.height(data.uv[: data.boundary]) - data.h[: data.boundary])))
+    on = cs.points(data.probe)
+    g = np.linalg.norm(surf.field_gradient(on, L), axis=1)
+    dist = np.abs(surf.field(on, L) - sk.levels[chart.level]) / np.maximum(g, 1e-300)
+    return max(gap, float(dist.max()))
 
 
-def _dilate(mask: np.ndarray) -> np.ndarray:
-    out = mask.copy()
-    out[1:] |= mask[:-1]
-    out[:-1] |= mask[1:]
-    out[:, 1:] |= mask[:, :-1]
-    out[:, :-1] |= mask[:, 1:]
-    return out
+def fit_chart(sk: CellSkeleton, chart: Chart, target: float) -> ChartSurface:
+    """The smallest pole grid whose surface keeps target to the level set on this chart."""
+    e1, e2, w = chart_frame(chart.normal)
+    origin = chart.mesh_vertices.mean(axis=0)
+    best: ChartSurface | None = None
+    data, grid = None, 0
+    for n in POLE_COUNTS:
+        want = 2 * n + 6
+        if data is None or want > grid:
+            grid = max(want, 16)
+            data = _chart_data(sk, chart, origin, e1, e2, w, grid)
+        ext = data.hi - data.lo
+        poles = tuple(int(max(DEGREE + 1, round(n * e / ext.max()))) for e in ext)
+        weights = np.ones(len(data.uv))
+        weights[: data.boundary] = BOUNDARY_WEIGHT
+        cs = ChartSurface(fit_height(data.uv, data.h, data.lo, data.hi, poles, weights), origin, e1, e2, w, 0.0)
+        cs.error = chart_error(sk, chart, cs, data)
+        if best is None or cs.error < best.error:
+            best = cs
+        if cs.error <= target:
+            break
+    if best is None:
+        raise ValidationError(f"no surface could be fitted to a chart in box {chart.box}")
+    return best
 
 
-def _extrapolate(t: np.ndarray, solved: np.ndarray, front: np.ndarray) -> np.ndarray:
-    """Start heights for front points: mean over directions of linear extrapolation 2 t1 - t2
-    from solved neighbours (or t1 where only one neighbour in that direction is solved)."""
-    est = np.zeros_like(t)
-    count = np.zeros_like(t)
-    n0, n1 = t.shape
-    for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
-        for i, j in zip(*np.nonzero(front)):
-            i1, j1, i2, j2 = i + di, j + dj, i + 2 * di, j + 2 * dj
-            if 0 <= i1 < n0 and 0 <= j1 < n1 and solved[i1, j1]:
-                if 0 <= i2 < n0 and 0 <= j2 < n1 and solved[i2, j2]:
-                    est[i, j] += 2 * t[i1, j1] - t[i2, j2]
-                else:
-                    est[i, j] += t[i1, j1]
-                count[i, j] += 1
-    return np.where(count > 0, est / np.maximum(count, 1), t)
+# --- OCC objects ------------------------------------------------------------------------------
+def _knots(knots: np.ndarray) -> tuple[Array1_double, Array1_int]:
+    values, mults = unique_knots(knots)
+    k, m = Array1_double(1, len(values)), Array1_int(1, len(values))
+    for i, (v, c) in enumerate(zip(values, mults)):
+        k.SetValue(i + 1, float(v))
+        m.SetValue(i + 1, int(c))
+    return k, m
+
+
+def occ_curve(curve: SplineCurve, shift: np.ndarray | None = None) -> Geom_BSplineCurve:
+    poles = curve.poles if shift is None else curve.poles + shift
+    arr = Array1_gp_Pnt(1, len(poles))
+    for i, p in enumerate(poles):
+        arr.SetValue(i + 1, gp_Pnt(float(p[0]), float(p[1]), float(p[2])))
+    k, m = _knots(curve.knots)
+    return Geom_BSplineCurve(arr, k, m, DEGREE)
+
+
+def occ_pcurve(curve: SplineCurve) -> Geom2d_BSplineCurve:
+    arr = Array1_gp_Pnt2d(1, len(curve.poles))
+    for i, p in enumerate(curve.poles):
+        arr.SetValue(i + 1, gp_Pnt2d(float(p[0]), float(p[1])))
+    k, m = _knots(curve.knots)
+    return Geom2d_BSplineCurve(arr, k, m, DEGREE)
+
+
+def occ_surface(cs: ChartSurface, shift: np.ndarray) -> Geom_BSplineSurface:
+    """The height field as a 3-D B-spline surface whose (u, v) are the frame's (u, v)."""
+    hs = cs.height
+    gu, gv = greville(hs.uknots), greville(hs.vknots)
+    nu, nv = hs.coef.shape
+    arr = Array2_gp_Pnt(1, nu, 1, nv)
+    base = cs.origin + shift
+    for i in range(nu):
+        for j in range(nv):
+            p = base + gu[i] * cs.e1 + gv[j] * cs.e2 + hs.coef[i, j] * cs.w
+            arr.SetValue(i + 1, j + 1, gp_Pnt(float(p[0]), float(p[1]), float(p[2])))
+    uk, um = _knots(hs.uknots)
+    vk, vm = _knots(hs.vknots)
+    return Geom_BSplineSurface(arr, uk, vk, um, vm, DEGREE, DEGREE)

@@ -1,0 +1,138 @@
+"""Least-squares cubic B-splines in numpy: curves with fixed ends, height fields over charts.
+
+The B-rep spends its tolerance here: each curve and each chart surface is fitted with a few
+poles on uniform clamped knots (C2 inside), and the caller raises the pole count only until
+an independent measure of the distance to the level set keeps its share of the tolerance.
+Everything is a plain knot vector plus poles, evaluated through scipy's B-spline design
+matrices, so fits are measured in bulk before any OCC object is made.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline
+from scipy.linalg import cho_factor, cho_solve
+
+DEGREE = 3
+
+
+def clamped_knots(lo: float, hi: float, poles: int) -> np.ndarray:
+    """Full knot vector (ends repeated DEGREE + 1 times) with uniform inner knots."""
+    inner = np.linspace(lo, hi, poles - DEGREE + 1)
+    return np.concatenate([[lo] * DEGREE, inner, [hi] * DEGREE])
+
+
+def greville(knots: np.ndarray) -> np.ndarray:
+    """Greville abscissae: the poles of the identity function x(u) = u on these knots."""
+    count = len(knots) - DEGREE - 1
+    return np.array([knots[i + 1: i + DEGREE + 1].mean() for i in range(count)])
+
+
+def design(knots: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Dense basis matrix B[i, j] = N_j(x_i) (x clipped into the knot range)."""
+    x = np.clip(np.asarray(x, dtype=float), knots[DEGREE], knots[-DEGREE - 1])
+    return BSpline.design_matrix(x, knots, DEGREE).toarray()
+
+
+def derivative_design(knots: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Dense matrix of the basis functions' first derivatives at x."""
+    x = np.clip(np.asarray(x, dtype=float), knots[DEGREE], knots[-DEGREE - 1])
+    count = len(knots) - DEGREE - 1
+    return BSpline(knots, np.eye(count), DEGREE).derivative()(x)
+
+
+def unique_knots(knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct knots, multiplicities), the form OCC takes."""
+    values, counts = np.unique(knots, return_counts=True)
+    return values, counts
+
+
+@dataclass
+class SplineCurve:
+    """A cubic B-spline curve in any dimension: knots (full vector) and poles (n, d)."""
+
+    knots: np.ndarray
+    poles: np.ndarray
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return float(self.knots[0]), float(self.knots[-1])
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        return design(self.knots, t) @ self.poles
+
+    def samples(self, per_span: int = 8) -> np.ndarray:
+        """Parameters spread evenly over every knot span (for measuring the curve)."""
+        values = np.unique(self.knots)
+        parts = [np.linspace(a, b, per_span, endpoint=False) for a, b in zip(values[:-1], values[1:])]
+        return np.concatenate(parts + [values[-1:]])
+
+
+def fit_curve(points: np.ndarray, params: np.ndarray, poles: int, knots: np.ndarray | None = None) -> SplineCurve:
+    """Least-squares cubic through points at params, with the first and last pole (and so the
+    curve's ends) exactly at the first and last point: shared vertices stay exact.
+    knots: a given full knot vector (then poles is taken from it)."""
+    if knots is None:
+        poles = max(DEGREE + 1, min(poles, len(points)))
+        knots = clamped_knots(float(params[0]), float(params[-1]), poles)
+    poles = len(knots) - DEGREE - 1
+    B = design(knots, params)
+    ctrl = np.empty((poles, points.shape[1]))
+    ctrl[0], ctrl[-1] = points[0], points[-1]
+    rhs = points - np.outer(B[:, 0], ctrl[0]) - np.outer(B[:, -1], ctrl[-1])
+    ctrl[1:-1] = _least_squares(B[:, 1:-1], rhs)
+    return SplineCurve(knots, ctrl)
+
+
+@dataclass
+class HeightSpline:
+    """h(u, v) = sum c_ij N_i(u) N_j(v) on uniform clamped knots over a rectangle."""
+
+    uknots: np.ndarray
+    vknots: np.ndarray
+    coef: np.ndarray  # (nu, nv)
+
+    def __call__(self, uv: np.ndarray) -> np.ndarray:
+        Bu, Bv = design(self.uknots, uv[:, 0]), design(self.vknots, uv[:, 1])
+        return np.einsum("pi,ij,pj->p", Bu, self.coef, Bv)
+
+    def with_gradient(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """h and (dh/du, dh/dv) at uv."""
+        Bu, Bv = design(self.uknots, uv[:, 0]), design(self.vknots, uv[:, 1])
+        dBu, dBv = derivative_design(self.uknots, uv[:, 0]), derivative_design(self.vknots, uv[:, 1])
+        h = np.einsum("pi,ij,pj->p", Bu, self.coef, Bv)
+        hu = np.einsum("pi,ij,pj->p", dBu, self.coef, Bv)
+        hv = np.einsum("pi,ij,pj->p", Bu, self.coef, dBv)
+        return h, np.stack([hu, hv], axis=1)
+
+
+def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Normal equations by Cholesky: B-spline Gram matrices are well conditioned, and this is
+    ~30x faster than an SVD for the hundreds of small fits a cell needs."""
+    return cho_solve(cho_factor(A.T @ A), A.T @ rhs)
+
+
+def _second_differences(n: int) -> np.ndarray:
+    return np.diff(np.eye(n), 2, axis=0)
+
+
+def fit_height(uv: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, poles: tuple[int, int],
+               weights: np.ndarray | None = None, smoothing: float = 1e-8) -> HeightSpline:
+    """Least squares of scattered heights, with a small second-difference penalty on the
+    coefficients (P-spline) so poles that no sample reaches continue the surface linearly
+    into the margin that the trimmed face never shows."""
+    nu, nv = poles
+    uk, vk = clamped_knots(lo[0], hi[0], nu), clamped_knots(lo[1], hi[1], nv)
+    Bu, Bv = design(uk, uv[:, 0]), design(vk, uv[:, 1])
+    A = (Bu[:, :, None] * Bv[:, None, :]).reshape(len(uv), nu * nv)
+    if weights is not None:
+        A, h = A * weights[:, None], h * weights
+    Du = np.kron(_second_differences(nu), np.eye(nv))
+    Dv = np.kron(np.eye(nu), _second_differences(nv))
+    weight = np.sqrt(smoothing * len(uv) / (nu * nv))
+    M = np.concatenate([A, weight * Du, weight * Dv])
+    rhs = np.concatenate([h, np.zeros(len(Du) + len(Dv))])
+    coef = _least_squares(M, rhs).reshape(nu, nv)
+    return HeightSpline(uk, vk, coef)
