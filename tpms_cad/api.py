@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -15,7 +16,7 @@ from dataclasses import dataclass, field
 
 from build123d import Compound, Solid
 
-from .brep.assemble import as_compound, assemble_lattice, fit_template
+from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
 from .brep.cells import build_skeleton
 from .errors import ValidationError
 from .progress import Progress
@@ -92,7 +93,8 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     t2 = time.perf_counter()
     progress.step("checking validity and deviation")
     check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
-                       spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size))
+                       spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size),
+                       sample=sample_faces(asm, spec.cells) if math.prod(spec.cells) > 3 else None)
     times["verify"] = time.perf_counter() - t2
     poles = max(int(np.prod(cs.poles)) for cs in fit.surfaces)
     result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles)

@@ -187,17 +187,20 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
 
 
 def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
-               levels: list[float] | None = None, box: Box | None = None) -> BrepCheck:
+               levels: list[float] | None = None, box: Box | None = None, sample=None) -> BrepCheck:
     """Validity, topology counts, volume, slivers, tolerances and (given F) the deviation.
 
     The deviation is measured on every face that is not a cap on the box (given box; without
-    one, on every non-planar face), so faceted files from other tools are measured too."""
+    one, on every non-planar face), so faceted files from other tools are measured too.
+    sample: a shape holding the faces to measure deviation and face areas on (a lattice's
+    template cell and a few copies); validity, counts, volume and tolerances are always
+    taken on the whole shape."""
     kinds: dict[str, int] = {}
-    smallest = np.inf
     for face in _faces(shape):
         k = _surface_kind(face)
         kinds[k] = kinds.get(k, 0) + 1
-        smallest = min(smallest, face_area(face))
+    measured = shape if sample is None else sample
+    smallest = min((face_area(face) for face in _faces(measured)), default=np.inf)
     result = BrepCheck(
         valid=bool(BRepCheck_Analyzer(shape).IsValid()),
         solids=_count(shape, TopAbs_SOLID),
@@ -211,7 +214,7 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
         max_vertex_tolerance=_max_tolerance(shape, TopAbs_VERTEX),
     )
     if surface is not None and levels:
-        clouds = face_sample_points(shape, 0.02 * cell_size, box, tol=1e-6 * cell_size)
+        clouds = face_sample_points(measured, 0.02 * cell_size, box, tol=1e-6 * cell_size)
         if clouds:
             pts = np.concatenate(clouds)
             d = level_set_distance(surface, cell_size, levels, pts)

@@ -38,6 +38,7 @@ EDGE_TOLERANCE_MARGIN = 1.25  # edge tolerance = margin x the largest gap measur
 class FaceRecord:
     face: TopoDS_Face
     edges: list[tuple]  # global edge keys (for connectivity)
+    cell: Cell | None = None  # the cell of a chart face; None for a cap
 
 
 @dataclass
@@ -75,9 +76,8 @@ def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
     L = sk.spec.cell_size
     for index, chart in enumerate(sk.charts):
         cs = surfaces[index]
-        for use in chart.loop:
-            shift = np.array(use.offset, dtype=float) * L
-            pcurve, distance = cs.pcurve(curves[use.key], shift)
+        batch = [(curves[use.key], np.array(use.offset, dtype=float) * L) for use in chart.loop]
+        for use, (pcurve, distance) in zip(chart.loop, cs.pcurves(batch)):
             pcurves[(index, use.key, use.offset)] = pcurve
             gap[use.key] = max(gap[use.key], distance)
     return TemplateFit(curves, errors, surfaces, pcurves, gap)
@@ -94,6 +94,9 @@ class LatticeBuilder:
         self._vertices: dict[VertexRef, TopoDS_Vertex] = {}
         self._edges: dict[tuple, TopoDS_Edge] = {}
         self._pcurves: dict[tuple, object] = {}  # OCC pcurves, shared by translated copies
+        self._curves = {key: occ_curve(c) for key, c in fit.curves.items()}  # template, translated per cell
+        self._surfaces = [occ_surface(cs, np.zeros(3)) for cs in fit.surfaces]
+        self._loops = [oriented(sk, chart.loop, cs.w) for chart, cs in zip(sk.charts, fit.surfaces)]
         self.bb = BRep_Builder()
 
     def edge_tolerance(self, use: Use) -> float:
@@ -117,7 +120,7 @@ class LatticeBuilder:
             el = self.sk.curves[use.key] if use.kind == "curve" else self.sk.segments[use.key]
             v0, v1 = self._vertex(el.start.shifted(off)), self._vertex(el.end.shifted(off))
             if use.kind == "curve":
-                mk = BRepBuilderAPI_MakeEdge(occ_curve(self.fit.curves[use.key], shift), v0, v1)
+                mk = BRepBuilderAPI_MakeEdge(self._curves[use.key].Translated(gp_Vec(*map(float, shift))), v0, v1)
             else:
                 mk = BRepBuilderAPI_MakeEdge(v0, v1)
             if not mk.IsDone():
@@ -143,11 +146,9 @@ class LatticeBuilder:
         return wire, keys
 
     def chart_face(self, index: int, cell: Cell) -> FaceRecord:
-        chart = self.sk.charts[index]
-        cs = self.fit.surfaces[index]
-        loop = oriented(self.sk, chart.loop, cs.w)
+        loop = self._loops[index]
         wire, keys = self._wire(loop, cell)
-        surf = occ_surface(cs, np.array(cell, dtype=float) * self.L)
+        surf = self._surfaces[index].Translated(gp_Vec(*map(float, np.array(cell, dtype=float) * self.L)))
         # BRep_Builder, not MakeFace: MakeFace "checks inside" without pcurves and may flip the wire
         face = TopoDS_Face()
         self.bb.MakeFace(face, surf, self.tol)
@@ -159,7 +160,7 @@ class LatticeBuilder:
             if pcurve is None:
                 pcurve = self._pcurves[key] = occ_pcurve(self.fit.pcurves[(index, use.key, use.offset)])
             self.bb.UpdateEdge(edge, pcurve, face, self.edge_tolerance(use))
-        return FaceRecord(face, keys)
+        return FaceRecord(face, keys, cell)
 
     def cap_face(self, outer: list[Use], holes: list[list[Use]], axis: int, side: int,
                  nodes: tuple[int, int, int]) -> FaceRecord:
@@ -274,12 +275,29 @@ def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell, keep_fragm
             nodes[axis] = 0 if side == 0 else cells[axis]
             for outer, holes in outer_face_regions(sk, cells, axis, side):
                 asm.faces.append(builder.cap_face(outer, holes, axis, side, tuple(nodes)))
-    _make_solids(asm, keep_fragments, fragment_fraction)
+    _make_solids(asm, keep_fragments, fragment_fraction * sk.spec.volume_fraction * sk.spec.box_volume)
     return asm, builder
 
 
-def _make_solids(asm: Assembly, keep: bool, fraction: float) -> None:
-    """One solid per connected shell (several shells in one solid would make cavities)."""
+def sample_faces(asm: Assembly, cells: Cell) -> TopoDS_Compound:
+    """The faces the deviation and face-area checks measure: every cap, and the charts of the
+    first, the middle and the last cell (the others are translated copies of the same
+    surfaces and pcurves, so they differ only by where the copies sit)."""
+    last = tuple(n - 1 for n in cells)
+    middle = tuple(n // 2 for n in cells)
+    picked = {(0, 0, 0), middle, last}
+    builder = BRep_Builder()
+    comp = TopoDS_Compound()
+    builder.MakeCompound(comp)
+    for rec in asm.faces:
+        if rec.cell is None or rec.cell in picked:
+            builder.Add(comp, rec.face)
+    return comp
+
+
+def _make_solids(asm: Assembly, keep: bool, smallest: float) -> None:
+    """One solid per connected shell (several shells in one solid would make cavities); shells
+    other than the one with the most faces are dropped below `smallest` (mm^3) and reported."""
     parent = list(range(len(asm.faces)))
 
     def find(i: int) -> int:
@@ -298,8 +316,9 @@ def _make_solids(asm: Assembly, keep: bool, fraction: float) -> None:
     for i in range(len(asm.faces)):
         groups.setdefault(find(i), []).append(i)
     builder = BRep_Builder()
-    solids = []
-    for members in sorted(groups.values(), key=lambda g: g[0]):
+    ordered = sorted(groups.values(), key=lambda g: g[0])
+    main = max(range(len(ordered)), key=lambda k: len(ordered[k]))
+    for k, members in enumerate(ordered):
         shell = TopoDS_Shell()
         builder.MakeShell(shell)
         for i in members:
@@ -308,14 +327,12 @@ def _make_solids(asm: Assembly, keep: bool, fraction: float) -> None:
         solid = TopoDS_Solid()
         builder.MakeSolid(solid)
         builder.Add(solid, shell)
-        solids.append(solid)
-    if len(solids) == 1:  # the faces are oriented outward by construction; the checks verify it
-        asm.solids.append(solids[0])
-        return
-    volumes = [shape_volume(s) for s in solids]
-    biggest = max(volumes)
-    for solid, vol in zip(solids, volumes):
-        if keep or vol >= fraction * biggest:
+        # faces are oriented outward by construction (the checks verify the volume's sign)
+        if keep or k == main:
+            asm.solids.append(solid)
+            continue
+        vol = shape_volume(solid)
+        if vol >= smallest:
             asm.solids.append(solid)
         else:
             asm.dropped.append(vol)

@@ -10,9 +10,10 @@ matrices, so fits are measured in bulk before any OCC object is made.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import BSpline
+from scipy.interpolate import BSpline, NdBSpline
 from scipy.linalg import cho_factor, cho_solve
 
 DEGREE = 3
@@ -36,13 +37,6 @@ def design(knots: np.ndarray, x: np.ndarray) -> np.ndarray:
     return BSpline.design_matrix(x, knots, DEGREE).toarray()
 
 
-def derivative_design(knots: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Dense matrix of the basis functions' first derivatives at x."""
-    x = np.clip(np.asarray(x, dtype=float), knots[DEGREE], knots[-DEGREE - 1])
-    count = len(knots) - DEGREE - 1
-    return BSpline(knots, np.eye(count), DEGREE).derivative()(x)
-
-
 def unique_knots(knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(distinct knots, multiplicities), the form OCC takes."""
     values, counts = np.unique(knots, return_counts=True)
@@ -61,7 +55,8 @@ class SplineCurve:
         return float(self.knots[0]), float(self.knots[-1])
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
-        return design(self.knots, t) @ self.poles
+        t = np.clip(t, self.knots[0], self.knots[-1])
+        return BSpline(self.knots, self.poles, DEGREE)(t)
 
     def samples(self, per_span: int = 8) -> np.ndarray:
         """Parameters spread evenly over every knot span (for measuring the curve)."""
@@ -94,18 +89,23 @@ class HeightSpline:
     vknots: np.ndarray
     coef: np.ndarray  # (nu, nv)
 
+    @cached_property
+    def _spline(self) -> NdBSpline:
+        return NdBSpline((self.uknots, self.vknots), self.coef, DEGREE)
+
+    def _clip(self, uv: np.ndarray) -> np.ndarray:
+        lo = [self.uknots[0], self.vknots[0]]
+        hi = [self.uknots[-1], self.vknots[-1]]
+        return np.clip(uv, lo, hi)
+
     def __call__(self, uv: np.ndarray) -> np.ndarray:
-        Bu, Bv = design(self.uknots, uv[:, 0]), design(self.vknots, uv[:, 1])
-        return np.einsum("pi,ij,pj->p", Bu, self.coef, Bv)
+        return self._spline(self._clip(uv))
 
     def with_gradient(self, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """h and (dh/du, dh/dv) at uv."""
-        Bu, Bv = design(self.uknots, uv[:, 0]), design(self.vknots, uv[:, 1])
-        dBu, dBv = derivative_design(self.uknots, uv[:, 0]), derivative_design(self.vknots, uv[:, 1])
-        h = np.einsum("pi,ij,pj->p", Bu, self.coef, Bv)
-        hu = np.einsum("pi,ij,pj->p", dBu, self.coef, Bv)
-        hv = np.einsum("pi,ij,pj->p", Bu, self.coef, dBv)
-        return h, np.stack([hu, hv], axis=1)
+        uv = self._clip(uv)
+        s = self._spline
+        return s(uv), np.stack([s(uv, nu=(1, 0)), s(uv, nu=(0, 1))], axis=1)
 
 
 def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:

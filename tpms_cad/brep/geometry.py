@@ -104,9 +104,10 @@ class ChartSurface:
     def points(self, uv: np.ndarray) -> np.ndarray:
         return self.origin + uv[:, :1] * self.e1 + uv[:, 1:] * self.e2 + self.height(uv)[:, None] * self.w
 
-    def project(self, points: np.ndarray, iterations: int = 8) -> np.ndarray:
+    def project(self, points: np.ndarray, iterations: int = 10) -> np.ndarray:
         """(u, v) of the closest surface points (Gauss-Newton from the points' own (u, v))."""
         uv = self.uv(points)
+        scale = float(np.ptp(uv)) + 1e-300
         for _ in range(iterations):
             h, grad = self.height.with_gradient(uv)
             r = self.points_from(uv, h) - points
@@ -115,28 +116,35 @@ class ChartSurface:
             a, b, c = np.sum(su * su, 1), np.sum(su * sv, 1), np.sum(sv * sv, 1)
             gu, gv = np.sum(su * r, 1), np.sum(sv * r, 1)
             det = a * c - b * b
-            uv = uv - np.stack([(c * gu - b * gv) / det, (a * gv - b * gu) / det], axis=1)
+            step = np.stack([(c * gu - b * gv) / det, (a * gv - b * gu) / det], axis=1)
+            uv = uv - step
+            if np.abs(step).max() < 1e-13 * scale:
+                break
         return uv
 
     def points_from(self, uv: np.ndarray, h: np.ndarray) -> np.ndarray:
         return self.origin + uv[:, :1] * self.e1 + uv[:, 1:] * self.e2 + h[:, None] * self.w
 
-    def pcurve(self, curve: SplineCurve, shift: np.ndarray) -> tuple[SplineCurve, float]:
-        """The (u, v) curve of a 3-D curve (translated by shift) and its largest distance from it.
+    def pcurves(self, curves: list[tuple[SplineCurve, np.ndarray]]) -> list[tuple[SplineCurve, float]]:
+        """The (u, v) curves of 3-D curves (each translated by its shift), and the largest
+        distance of each from its curve (what the edge tolerance must cover); one batch.
 
-        The pcurve maps each curve point to its closest surface point, fitted on the curve's
+        A pcurve maps each curve point to its closest surface point, fitted on the curve's
         own knots (as few poles as the curve). Mapping the poles along w would be exact in the
         chart frame but leaves a larger gap (the height error, not the distance), and OCCT's
         STEP reader, which re-runs SameParameter on every edge, swaps such a pcurve for the
         closest-point one it makes itself: the faces' trimming and the re-read volume moved
         by 5e-6 (gyroid cell). A closest-point pcurve is what it would make, so it is kept."""
-        t = curve.samples(8)
-        pts = curve(t) + shift
-        fitted = fit_curve(self.project(pts), t, 0, knots=curve.knots)
-        check = curve.samples(16)
-        on = self.points(fitted(check))
-        gap = float(np.max(np.linalg.norm(on - (curve(check) + shift), axis=1)))
-        return fitted, gap
+        params = [c.samples(8) for c, _ in curves]
+        checks = [c.samples(16) for c, _ in curves]
+        pts = np.concatenate([c(t) + shift for (c, shift), t in zip(curves, params)])
+        uv = np.split(self.project(pts), np.cumsum([len(t) for t in params])[:-1])
+        fitted = [fit_curve(u, t, 0, knots=c.knots) for u, t, (c, _) in zip(uv, params, curves)]
+        targets = [c(t) + shift for (c, shift), t in zip(curves, checks)]
+        on = self.points(np.concatenate([f(t) for f, t in zip(fitted, checks)]))
+        gaps = np.linalg.norm(on - np.concatenate(targets), axis=1)
+        split = np.split(gaps, np.cumsum([len(t) for t in checks])[:-1])
+        return [(f, float(g.max())) for f, g in zip(fitted, split)]
 
 
 @dataclass
@@ -260,13 +268,13 @@ def occ_pcurve(curve: SplineCurve) -> Geom2d_BSplineCurve:
     return Geom2d_BSplineCurve(arr, k, m, DEGREE)
 
 
-def occ_surface(cs: ChartSurface, shift: np.ndarray) -> Geom_BSplineSurface:
+def occ_surface(cs: ChartSurface, shift: np.ndarray | None = None) -> Geom_BSplineSurface:
     """The height field as a 3-D B-spline surface whose (u, v) are the frame's (u, v)."""
     hs = cs.height
     gu, gv = greville(hs.uknots), greville(hs.vknots)
     nu, nv = hs.coef.shape
     arr = Array2_gp_Pnt(1, nu, 1, nv)
-    base = cs.origin + shift
+    base = cs.origin if shift is None else cs.origin + shift
     for i in range(nu):
         for j in range(nv):
             p = base + gu[i] * cs.e1 + gv[j] * cs.e2 + hs.coef[i, j] * cs.w
