@@ -24,10 +24,14 @@ from .spec import LatticeSpec, make_spec
 from .verify import BrepCheck, check_brep, judge
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
-# each level curve CURVE_SHARE; an edge's tolerance covers the measured curve-surface gap.
+# each level curve CURVE_SHARE (by the fits' own estimates; the independent check must find
+# the surfaces within half the tolerance); an edge's tolerance covers the measured gap
+# between its curve and its faces. At loose tolerances the fewest poles can bias the volume:
+# the shares are then cut until the fits' own volume-fraction error is within FIT_FRACTION_ERROR.
 SURFACE_SHARE = 0.4
-import os
-CURVE_SHARE = float(os.environ.get("CS", "0.2"))
+CURVE_SHARE = 0.2
+FIT_FRACTION_ERROR = 5e-4
+MAX_FRACTION_ERROR = 1e-3  # the product's gate on |VF - target| (dropped fragments included)
 
 
 @dataclass
@@ -49,7 +53,7 @@ class BrepResult:
     def failures(self) -> list[str]:
         """What failed the product's own checks (empty when the body is good)."""
         s = self.spec
-        return judge(self.check, s.tolerance, s.box_volume, s.volume_fraction)
+        return judge(self.check, s.tolerance, s.box_volume, s.volume_fraction, MAX_FRACTION_ERROR)
 
     def report(self) -> dict:
         c = self.check
@@ -73,29 +77,36 @@ class BrepResult:
 
 def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | None = None,
                progress: Progress | None = None) -> BrepResult:
-    """Fit, assemble and measure; refine the height grids until the deviation is in tolerance."""
+    """Fit, assemble and measure (every chart and curve with the fewest poles that keep its share
+    of the tolerance; the shares are cut when that biases the volume fraction)."""
     progress = progress or Progress.quiet()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
     sk = build_skeleton(spec, m=boxes)
     times["skeleton"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    fit = fit_template(sk, CURVE_SHARE * spec.tolerance, SURFACE_SHARE * spec.tolerance, progress)
-    times["fit"] = time.perf_counter() - t1
-    t1 = time.perf_counter()
-    asm, _ = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
-    solids = [Solid(s) for s in asm.solids]
-    if not solids:
-        raise ValidationError("no solid was built")
-    shape = solids[0] if len(solids) == 1 else Compound(children=solids)
-    times["assemble"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
-    progress.step("checking validity and deviation")
-    check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
-                       spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size),
-                       sample=sample_faces(asm, spec.cells) if math.prod(spec.cells) > 3 else None)
-    times["verify"] = time.perf_counter() - t2
+    share = 1.0
+    for _ in range(3):
+        t1 = time.perf_counter()
+        fit = fit_template(sk, share * CURVE_SHARE * spec.tolerance, share * SURFACE_SHARE * spec.tolerance, progress)
+        times["fit"] = times.get("fit", 0.0) + time.perf_counter() - t1
+        t1 = time.perf_counter()
+        asm, _ = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
+        solids = [Solid(s) for s in asm.solids]
+        if not solids:
+            raise ValidationError("no solid was built")
+        shape = solids[0] if len(solids) == 1 else Compound(children=solids)
+        times["assemble"] = times.get("assemble", 0.0) + time.perf_counter() - t1
+        t2 = time.perf_counter()
+        progress.step("checking validity and deviation")
+        check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
+                           spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size),
+                           sample=sample_faces(asm, spec.cells) if math.prod(spec.cells) > 3 else None)
+        times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
+        fit_error = (check.volume + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
+        if abs(fit_error) <= FIT_FRACTION_ERROR:
+            break
+        share *= max(0.1, 0.7 * FIT_FRACTION_ERROR / abs(fit_error))  # the bias falls about as the error
     poles = max(int(np.prod(cs.poles)) for cs in fit.surfaces)
     result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles)
     times["total"] = time.perf_counter() - t0

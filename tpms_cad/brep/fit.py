@@ -119,7 +119,7 @@ def _second_differences(n: int) -> np.ndarray:
 
 
 def fit_height(uv: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, poles: tuple[int, int],
-               weights: np.ndarray | None = None, smoothing: float = 1e-8) -> HeightSpline:
+               smoothing: float = 1e-8) -> HeightSpline:
     """Least squares of scattered heights, with a small second-difference penalty on the
     coefficients (P-spline) so poles that no sample reaches continue the surface linearly
     into the margin that the trimmed face never shows."""
@@ -127,8 +127,6 @@ def fit_height(uv: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, po
     uk, vk = clamped_knots(lo[0], hi[0], nu), clamped_knots(lo[1], hi[1], nv)
     Bu, Bv = design(uk, uv[:, 0]), design(vk, uv[:, 1])
     A = (Bu[:, :, None] * Bv[:, None, :]).reshape(len(uv), nu * nv)
-    if weights is not None:
-        A, h = A * weights[:, None], h * weights
     Du = np.kron(_second_differences(nu), np.eye(nv))
     Dv = np.kron(np.eye(nu), _second_differences(nv))
     weight = np.sqrt(smoothing * len(uv) / (nu * nv))

@@ -26,8 +26,6 @@ from ..errors import ValidationError
 from .cells import CellSkeleton, Chart, Curve, loop_points
 from .fit import DEGREE, HeightSpline, SplineCurve, fit_curve, fit_height, greville, unique_knots
 
-import os
-BOUNDARY_WEIGHT = float(os.environ.get("BW", "1"))
 POLE_COUNTS = (4, 5, 6, 7, 8, 10, 12, 14, 17, 20, 24, 28, 34, 40, 48)
 
 
@@ -228,9 +226,7 @@ def fit_chart(sk: CellSkeleton, chart: Chart, target: float) -> ChartSurface:
             data = _chart_data(sk, chart, origin, e1, e2, w, grid)
         ext = data.hi - data.lo
         poles = tuple(int(max(DEGREE + 1, round(n * e / ext.max()))) for e in ext)
-        weights = np.ones(len(data.uv))
-        weights[: data.boundary] = BOUNDARY_WEIGHT
-        cs = ChartSurface(fit_height(data.uv, data.h, data.lo, data.hi, poles, weights), origin, e1, e2, w, 0.0)
+        cs = ChartSurface(fit_height(data.uv, data.h, data.lo, data.hi, poles), origin, e1, e2, w, 0.0)
         cs.error = chart_error(sk, chart, cs, data)
         if best is None or cs.error < best.error:
             best = cs
