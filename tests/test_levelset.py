@@ -2,12 +2,13 @@
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
-from tpms_cad.connectivity import critical_values, valid_level_range
+from tpms_cad.connectivity import critical_values, shipped_level_ranges, valid_level_range
 from tpms_cad.errors import InputError
-from tpms_cad.levelset import volume_fraction
-from tpms_cad.spec import make_spec
-from tpms_cad.surfaces import TWO_PI, get_surface
+from tpms_cad.levelset import NETWORKS, solve_level, volume_fraction, volume_fraction_slope
+from tpms_cad.spec import level_range, make_spec, porosity_range
+from tpms_cad.surfaces import BUILTIN_SURFACES, TWO_PI, get_surface
 
 # The seed's Table 3.2: level constant per volume fraction (sheet network, -c <= F <= c).
 TABLE_3_2 = {
@@ -113,3 +114,85 @@ def test_primitive_critical_values_are_exact():
 def test_bad_specs_name_the_valid_range(kwargs, message):
     with pytest.raises(InputError, match=message):
         make_spec("primitive", **kwargs)
+
+
+NEWTON_CASES = [(name, net) for name in ("primitive", "gyroid", "diamond", "iwp", "frd", "lidinoid")
+                for net in ("sheet", "solid")]
+
+
+@pytest.mark.parametrize("name,network", NEWTON_CASES)
+def test_newton_solve_agrees_with_brentq(name, network):
+    # solve_level takes Newton steps with the slope from the roots; brentq on the same VF is the referee
+    s = get_surface(name)
+    rng = level_range(s, network)
+    lo, hi = porosity_range(s, network)
+    for porosity in [lo + 1e-4, *np.linspace(lo, hi, 5)[1:-1], hi - 1e-4]:
+        target = 1.0 - porosity
+        c = solve_level(s, target, network, (rng.low, rng.high))
+        reference = brentq(lambda v: volume_fraction(s, v, network) - target, rng.low, rng.high, xtol=1e-14)
+        assert abs(c - reference) < 1e-9, (porosity, c, reference)
+        assert abs(volume_fraction(s, c, network) - target) < 1e-12, porosity
+
+
+@pytest.mark.parametrize("name,network", NEWTON_CASES)
+def test_newton_solve_needs_a_handful_of_fine_evaluations(name, network, monkeypatch):
+    # brentq on the n = 256 function took ~20 evaluations (40 line integrals for a sheet)
+    import tpms_cad.levelset as levelset
+
+    s = get_surface(name)
+    rng = level_range(s, network)
+    lo, hi = porosity_range(s, network)
+    real, fine = levelset._below, []
+    monkeypatch.setattr(levelset, "_below", lambda *a: fine.append(a[2] == 256) or real(*a))
+    real.cache_clear()
+    solve_level(s, 1.0 - 0.5 * (lo + hi), network, (rng.low, rng.high))
+    assert sum(fine) <= 16
+
+
+@pytest.mark.parametrize("name,network,level", [("gyroid", "sheet", 0.6), ("diamond", "solid", -0.2),
+                                                ("lidinoid", "solid", -0.3), ("frd", "sheet", 0.5)])
+def test_slope_is_the_derivative_of_the_volume_fraction(name, network, level):
+    s = get_surface(name)
+    h = 1e-6
+    central = (volume_fraction(s, level + h, network) - volume_fraction(s, level - h, network)) / (2 * h)
+    assert volume_fraction_slope(s, level, network)[1] == pytest.approx(central, rel=1e-2)
+
+
+def test_solve_at_the_end_of_the_reach_falls_back_to_brentq():
+    # the coarse start cannot bracket a target at the range end; brentq finds the bound itself
+    s = get_surface("primitive")
+    assert solve_level(s, volume_fraction(s, 1.0, "sheet"), "sheet", (0.0, 1.0)) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_solve_outside_the_reach_names_it():
+    s = get_surface("primitive")
+    with pytest.raises(InputError, match="outside the range this sheet primitive reaches"):
+        solve_level(s, 0.9, "sheet", (0.0, 1.0))
+
+
+@pytest.mark.parametrize("name", list(BUILTIN_SURFACES))
+def test_shipped_level_ranges_equal_a_recomputation(name):
+    # data/level_ranges.json is written by scripts/make_level_ranges.py from valid_level_range
+    s = get_surface(name)
+    shipped = shipped_level_ranges()[s.expression]
+    assert set(shipped) == set(NETWORKS)
+    for network in NETWORKS:
+        computed = valid_level_range(s, network)
+        assert shipped[network].low == pytest.approx(computed.low, abs=1e-12)
+        assert shipped[network].high == pytest.approx(computed.high, abs=1e-12)
+
+
+def test_builtin_ranges_are_read_custom_ones_computed(monkeypatch):
+    import tpms_cad.connectivity as conn
+
+    computed = conn.valid_level_range(get_surface("P"), "sheet")
+
+    def refuse(surface, network):
+        raise AssertionError("computed a built-in range")
+
+    monkeypatch.setattr(conn, "valid_level_range", refuse)
+    assert level_range(get_surface("P"), "sheet") == computed
+    monkeypatch.undo()
+    custom = get_surface(equation="cos(X)+cos(Y)+cos(Z)")  # the same function, another expression
+    assert custom.expression not in shipped_level_ranges()
+    assert level_range(custom, "sheet").high == pytest.approx(computed.high, abs=1e-9)

@@ -23,6 +23,12 @@ def test_gradient_matches_central_differences(name):
 
 
 @pytest.mark.parametrize("name", SURFACE_NAMES)
+def test_gradient_z_is_the_gradients_z_component(name):
+    s = get_surface(name)
+    assert np.allclose(s.gradient_z(*PTS.T), s.gradient(*PTS.T)[:, 2], rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("name", SURFACE_NAMES)
 def test_hessian_matches_gradient_differences(name):
     s = get_surface(name)
     hess = s.hessian(*PTS.T)

@@ -5,12 +5,18 @@ The topology of {F <= c} and {F > c} changes only where c passes a critical valu
 exactly (Newton on grad F = 0 with the exact Hessian, from every grid minimum of |grad F|);
 between two consecutive critical values one percolation test on a grid settles the
 topology for the whole interval, far from any pinch-off where a grid could be fooled.
+
+That takes about a second per surface, so the built-in types read their ranges from
+data/level_ranges.json, written by this same code (scripts/make_level_ranges.py; a test
+recomputes it). level_range is the entry point; it computes whatever is not in the file.
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from functools import lru_cache
+from importlib import resources
 
 import numpy as np
 from scipy import ndimage
@@ -18,6 +24,7 @@ from scipy import ndimage
 from .surfaces import TWO_PI, Surface
 
 _PERCOLATION_GRID = 48  # samples per period; the test grid spans two periods per axis
+RANGES_FILE = "data/level_ranges.json"  # inside the package
 
 
 @lru_cache(maxsize=32)
@@ -90,6 +97,24 @@ class LevelRange:
     low: float
     high: float
 
+
+def level_range(surface: Surface, network: str) -> LevelRange:
+    """valid_level_range, read from the shipped file when it holds this surface's expression."""
+    shipped = shipped_level_ranges().get(surface.expression)
+    if shipped is not None and network in shipped:
+        return shipped[network]
+    return valid_level_range(surface, network)
+
+
+@lru_cache(maxsize=1)
+def shipped_level_ranges() -> dict[str, dict[str, LevelRange]]:
+    """{expression: {network: LevelRange}} from RANGES_FILE (keyed by expression: an edited
+    built-in formula misses the file and is computed, and the test flags the stale entry)."""
+    text = resources.files(__package__).joinpath(RANGES_FILE).read_text(encoding="utf-8")
+    return {
+        entry["expression"]: {net: LevelRange(*bounds) for net, bounds in entry["ranges"].items()}
+        for entry in json.loads(text)["surfaces"].values()
+    }
 
 
 def _solid_ok(field: np.ndarray, c: float) -> bool:

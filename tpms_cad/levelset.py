@@ -7,102 +7,204 @@ dF/dZ), which gives the exact length of {F <= s} on that line; the midpoint rule
 periodic (X, Y) plane does the rest. Its error comes from the lines that graze the surface
 (the length of {F <= s} has a square-root fold there); measured against n = 640 the default
 n = m = 256 is within 5e-5 in volume fraction (docs/levelset.md has the table).
+
+Lines that a symmetry of F maps onto each other have the same length, so one line per orbit
+is measured and weighted by the orbit's size (symmetry.py): the same sum to rounding (1e-15),
+8 to 64 times cheaper for the built-in types.
+
+The roots also give the slope: a root moves by ds/|dF/dZ| when the level moves by ds, so
+dVF/ds is the sum of 1/|dF/dZ| over the roots. solve_level takes Newton steps on this very
+function from a coarse (n = 64) solve, so its level is the root of the n = 256 volume
+fraction to ~1e-13 in c (brentq's xtol was 1e-10), in a handful of evaluations.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import brentq
+from scipy.optimize import brentq, root_scalar
 
 from .errors import InputError
 from .surfaces import TWO_PI, Surface
+from .symmetry import line_orbits
 
 NETWORKS = ("sheet", "solid")
 DEFAULT_LINES = 256
+_CHUNK = 1024  # lines per evaluation of F when sampling
+_COARSE_LINES = 64  # where the Newton solve starts: ~1e-3 from the n = 256 root, in milliseconds
 
 
 @dataclass(frozen=True)
 class _LineSamples:
-    """F sampled on n*n lines along Z (m samples each), kept so every level reuses them."""
+    """F sampled along Z on one line per symmetry orbit of the n*n grid, kept for every level."""
 
-    surface: Surface
     n: int
     m: int
-    xs: np.ndarray  # (n,) phases of the lines in X (and Y)
+    x: np.ndarray  # (L,) phases of the representative lines in X
+    y: np.ndarray  # (L,) ... and in Y
+    weights: np.ndarray  # (L,) lines in each representative's orbit (they sum to n*n)
     zs: np.ndarray  # (m,) sample phases along each line
-    values: np.ndarray  # (n, n, m)
+    values: np.ndarray  # (L, m)
 
 
 @lru_cache(maxsize=8)
 def _samples(surface: Surface, n: int, m: int) -> _LineSamples:
-    xs = (np.arange(n) + 0.5) * (TWO_PI / n)
+    grid = (np.arange(n) + 0.5) * (TWO_PI / n)
     zs = np.arange(m) * (TWO_PI / m)
-    values = np.empty((n, n, m))
-    for i, x in enumerate(xs):  # slice by slice keeps temporaries small
-        values[i] = surface.value(np.full((n, 1), x), xs[:, None], zs[None, :])
-    return _LineSamples(surface, n, m, xs, zs, values)
+    lines, weights = line_orbits(surface, n, m)
+    x, y = grid[lines // n], grid[lines % n]
+    values = np.empty((lines.size, m))
+    for s in range(0, lines.size, _CHUNK):  # chunks keep temporaries small
+        values[s:s + _CHUNK] = surface.value(x[s:s + _CHUNK, None], y[s:s + _CHUNK, None], zs[None, :])
+    return _LineSamples(n, m, x, y, weights.astype(float), zs, values)
 
 
 def fraction_below(surface: Surface, level: float, n: int = DEFAULT_LINES, m: int | None = None) -> float:
     """Volume fraction of the cell where F <= level (the exact line integral, see module doc)."""
-    smp = _samples(surface, n, m or n)
-    m = smp.m
+    return _below(surface, float(level), n, m or n)[0]
+
+
+@lru_cache(maxsize=64)
+def _below(surface: Surface, level: float, n: int, m: int) -> tuple[float, float]:
+    """(fraction of F <= level, its derivative in level); cached: ranges and solves revisit levels."""
+    smp = _samples(surface, n, m)
+    flat_values = smp.values.reshape(-1)
     inside = smp.values <= level
-    nxt = np.roll(inside, -1, axis=2)
-    ups = inside & ~nxt  # F goes from <= level to > level between k and k+1
-    downs = ~inside & nxt
-    total = np.count_nonzero(inside[:, :, 0]) * TWO_PI
-    dz = TWO_PI / m
-    for mask, sign in ((ups, 1.0), (downs, -1.0)):
-        i, j, k = np.nonzero(mask)
-        if i.size == 0:
-            continue
-        f0 = smp.values[i, j, k] - level
-        f1 = smp.values[i, j, (k + 1) % m] - level
-        z0 = smp.zs[k]
-        z = _refine_roots(surface, smp.xs[i], smp.xs[j], z0, z0 + dz, f0, f1, level)
-        total += sign * float(np.sum(z))
-    return total / (TWO_PI * n * n)
+    cross = np.empty_like(inside)  # F crosses the level between samples k and k+1 (periodic)
+    np.not_equal(inside[:, :-1], inside[:, 1:], out=cross[:, :-1])
+    np.not_equal(inside[:, -1], inside[:, 0], out=cross[:, -1])
+    at = np.flatnonzero(cross)
+    line, k = np.divmod(at, m)
+    nxt = np.where(k == m - 1, at + 1 - m, at + 1)
+    f0 = flat_values[at] - level
+    f1 = flat_values[nxt] - level
+    lo = smp.zs[k]
+    hi = lo + TWO_PI / m
+    z, dfdz = _refine_roots(surface, smp.x[line], smp.y[line], lo, hi, f0, f1, level)
+    w = smp.weights[line]
+    # F goes up through the level where f0 <= 0: {F <= level} ends there (+z), else starts (-z)
+    total = TWO_PI * float(np.dot(smp.weights, inside[:, 0])) + float(np.dot(w, np.where(f0 <= 0, z, -z)))
+    # a root Newton left clipped at a bracket end does not move with the level (a sample on it
+    # does); one with dF/dZ = 0 exactly (a tangent line through a sample) would make the slope inf
+    off = 1e-12 * (1.0 + abs(level))
+    moving = ~(((z == lo) & (np.abs(f0) > off)) | ((z == hi) & (np.abs(f1) > off))) & (dfdz != 0)
+    slope = float(np.dot(w[moving], 1.0 / np.abs(dfdz[moving])))
+    scale = TWO_PI * n * n
+    return total / scale, slope / scale
 
 
 def _refine_roots(surface: Surface, X: np.ndarray, Y: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                  f_lo: np.ndarray, f_hi: np.ndarray, level: float, iterations: int = 6) -> np.ndarray:
-    """Roots of F(X, Y, z) = level in [lo, hi] (bracketed): Newton, kept inside the bracket."""
+                  f_lo: np.ndarray, f_hi: np.ndarray, level: float,
+                  iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Roots of F(X, Y, z) = level in [lo, hi] (bracketed): Newton, kept inside the bracket.
+
+    A root leaves the iteration once its step is below 1e-14 (the next one would be below
+    rounding). Returns the roots and dF/dZ at each one's last iterate (the slope's weights).
+    """
     z = lo + (hi - lo) * f_lo / (f_lo - f_hi)
+    fz = np.zeros_like(z)
+    active = np.arange(z.size)
     for _ in range(iterations):
-        f = surface.value(X, Y, z) - level
-        fz = surface.gradient(X, Y, z)[..., 2]
-        step = np.divide(f, fz, out=np.zeros_like(f), where=np.abs(fz) > 1e-300)
-        z = np.clip(z - step, lo, hi)
-    return z
+        za = z[active]
+        f = surface.value(X[active], Y[active], za) - level
+        d = surface.gradient_z(X[active], Y[active], za)
+        step = np.divide(f, d, out=np.zeros_like(f), where=np.abs(d) > 1e-300)
+        z[active] = np.clip(za - step, lo[active], hi[active])
+        fz[active] = d
+        active = active[np.abs(step) > 1e-14]
+        if active.size == 0:
+            break
+    return z, fz
+
+
+def _check_network(network: str) -> None:
+    if network not in NETWORKS:
+        raise InputError(f"unknown network '{network}'; valid: {', '.join(NETWORKS)}")
 
 
 def volume_fraction(surface: Surface, level: float, network: str = "sheet", n: int = DEFAULT_LINES) -> float:
     """Solid volume fraction: sheet = {-c <= F <= c}, solid = {F <= c}."""
-    if network == "sheet":
-        if level <= 0:
-            return 0.0
-        return fraction_below(surface, level, n) - fraction_below(surface, -level, n)
+    return volume_fraction_slope(surface, level, network, n)[0]
+
+
+def volume_fraction_slope(surface: Surface, level: float, network: str = "sheet",
+                          n: int = DEFAULT_LINES) -> tuple[float, float]:
+    """(VF(c), dVF/dc) from one set of roots; the slope makes Newton steps on VF cheap."""
+    _check_network(network)
+    c = float(level)
     if network == "solid":
-        return fraction_below(surface, level, n)
-    raise InputError(f"unknown network '{network}'; valid: {', '.join(NETWORKS)}")
+        return _below(surface, c, n, n)
+    if c <= 0:
+        return 0.0, 0.0
+    upper, lower = _below(surface, c, n, n), _below(surface, -c, n, n)
+    return upper[0] - lower[0], upper[1] + lower[1]
 
 
 def solve_level(surface: Surface, volume_fraction_target: float, network: str, bounds: tuple[float, float],
                 n: int = DEFAULT_LINES) -> float:
-    """The level c whose volume fraction is the target (brentq on the monotone VF(c) in bounds)."""
+    """The level c in bounds whose volume fraction is the target.
+
+    Newton on the monotone VF(c) with its exact slope, started from brentq at n = 64 (cheap,
+    ~1e-3 off); brentq at n if Newton does not converge to a residual below 1e-10 in the bounds.
+    """
+    _check_network(network)
     lo, hi = bounds
-
-    def residual(c: float) -> float:
-        return volume_fraction(surface, c, network, n) - volume_fraction_target
-
-    r_lo, r_hi = residual(lo), residual(hi)
-    if r_lo * r_hi > 0:
+    target = float(volume_fraction_target)
+    vf_lo, vf_hi = volume_fraction(surface, lo, network, n), volume_fraction(surface, hi, network, n)
+    if not vf_lo <= target <= vf_hi:
         raise InputError(
-            f"volume fraction {volume_fraction_target:.4f} is outside the range this {network} "
-            f"{surface.name} reaches ({volume_fraction_target - r_lo:.4f} to {volume_fraction_target - r_hi:.4f})"
+            f"volume fraction {target:.4f} is outside the range this {network} "
+            f"{surface.name} reaches ({vf_lo:.4f} to {vf_hi:.4f})"
         )
-    return float(brentq(residual, lo, hi, xtol=1e-10, rtol=1e-12))
+
+    bracket = [lo, hi]
+    if n > _COARSE_LINES:
+        step = _NewtonResidual(surface, network, n, target, bracket)
+        with warnings.catch_warnings():  # a zero slope (a step out of the range) ends in brentq below
+            warnings.simplefilter("ignore", RuntimeWarning)
+            newton = root_scalar(step, x0=_coarse_start(surface, target, network, bounds, (vf_lo, vf_hi)),
+                                 fprime=True, method="newton", xtol=1e-13, maxiter=12)
+        # a huge slope (a line grazing exactly at a sample) could fake a tiny step: check the residual
+        if newton.converged and lo <= newton.root <= hi and abs(step.last) < 1e-10:
+            return float(newton.root)
+    # VF jumps (by up to ~2e-6, where grazing lines gain a root pair) can leave Newton no root to find
+    return float(brentq(lambda c: volume_fraction(surface, c, network, n) - target, *bracket, xtol=1e-13))
+
+
+@dataclass
+class _NewtonResidual:
+    """VF(c) - target and its slope for root_scalar; keeps the last residual and narrows the
+    bracket with every iterate, so a brentq fallback starts where Newton ended."""
+
+    surface: Surface
+    network: str
+    n: int
+    target: float
+    bracket: list[float]
+    last: float = np.inf
+
+    def __call__(self, c: float) -> tuple[float, float]:
+        vf, slope = volume_fraction_slope(self.surface, c, self.network, self.n)
+        self.last = vf - self.target
+        if self.bracket[0] <= c <= self.bracket[1]:
+            self.bracket[0 if self.last < 0 else 1] = c
+        return self.last, slope
+
+
+def _coarse_start(surface: Surface, target: float, network: str, bounds: tuple[float, float],
+                  reach: tuple[float, float]) -> float:
+    """brentq on the n = 64 volume fraction, stretched to the fine one's values at the bounds
+    (reach) so that it brackets every target the fine one reaches, right up to the ends."""
+    lo, hi = bounds
+    coarse_lo, coarse_hi = (volume_fraction(surface, c, network, _COARSE_LINES) for c in bounds)
+    if not coarse_hi > coarse_lo:
+        return 0.5 * (lo + hi)
+    stretch = (reach[1] - reach[0]) / (coarse_hi - coarse_lo)
+
+    def coarse(c: float) -> float:
+        return reach[0] + (volume_fraction(surface, c, network, _COARSE_LINES) - coarse_lo) * stretch - target
+
+    return float(brentq(coarse, lo, hi, xtol=1e-8))

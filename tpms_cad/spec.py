@@ -9,7 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from .connectivity import LevelRange, valid_level_range
+from .connectivity import LevelRange
+from .connectivity import level_range as _level_range
 from .errors import InputError
 from .levelset import NETWORKS, solve_level, volume_fraction
 from .surfaces import Surface, get_surface
@@ -72,7 +73,7 @@ def porosity_range(surface: Surface, network: str) -> tuple[float, float]:
 def level_range(surface: Surface, network: str) -> LevelRange:
     if network not in NETWORKS:
         raise InputError(f"unknown --network '{network}'; valid: {', '.join(NETWORKS)}")
-    return valid_level_range(surface, network)
+    return _level_range(surface, network)
 
 
 def _cells(cells: int | tuple[int, ...] | list[int]) -> tuple[int, int, int]:

@@ -61,6 +61,10 @@ class Surface:
         return sp.lambdify(PHASE_SYMBOLS, grad, "numpy", cse=True)
 
     @cached_property
+    def _dz_fn(self) -> Callable:
+        return sp.lambdify(PHASE_SYMBOLS, sp.diff(self._sympy, PHASE_SYMBOLS[2]), "numpy", cse=True)
+
+    @cached_property
     def _hessian_fn(self) -> Callable:
         hess = [[sp.diff(self._sympy, a, b) for b in PHASE_SYMBOLS] for a in PHASE_SYMBOLS]
         return sp.lambdify(PHASE_SYMBOLS, hess, "numpy", cse=True)
@@ -82,6 +86,11 @@ class Surface:
         shape = np.broadcast(X, Y, Z).shape
         parts = self._gradient_fn(X, Y, Z)
         return np.stack([np.broadcast_to(np.asarray(p, dtype=float), shape) for p in parts], axis=-1)
+
+    def gradient_z(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+        """dF/dZ alone: the volume-fraction line integral along Z needs only this component."""
+        out = self._dz_fn(X, Y, Z)
+        return np.broadcast_to(np.asarray(out, dtype=float), np.broadcast(X, Y, Z).shape)
 
     def hessian(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """Second derivatives in phase units, shape (..., 3, 3)."""
