@@ -38,7 +38,7 @@ def run_case(case: tuple[str, float, int]) -> dict:
         row["brep_seconds"] = time.perf_counter() - t0
         with tempfile.TemporaryDirectory() as tmp:
             step = os.path.join(tmp, "lattice.step")
-            row["step_mb"] = export_step(result.shape, step, spec.describe()) / 1e6
+            row["step_mb"] = export_step(result.occ, step, spec.describe()) / 1e6
             mesh = tet_mesh(step, os.path.join(tmp, "lattice.inp"), cell_size=spec.cell_size, force=True)
         row.update(mesh.as_dict())
         row["volume_error"] = mesh.mesh_volume / result.check.volume - 1.0

@@ -14,7 +14,9 @@ import time
 import numpy as np
 from dataclasses import dataclass, field
 
-from build123d import Compound, Solid
+from typing import TYPE_CHECKING
+
+from OCP.TopoDS import TopoDS_Shape
 
 from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
 from .brep.cells import build_skeleton
@@ -22,6 +24,9 @@ from .errors import ValidationError
 from .progress import Progress
 from .spec import LatticeSpec, make_spec
 from .verify import BrepCheck, check_brep, judge
+
+if TYPE_CHECKING:
+    from build123d import Compound, Solid
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
 # each level curve CURVE_SHARE (by the fits' own estimates; the independent check must find
@@ -39,12 +44,22 @@ class BrepResult:
     """The body and everything measured about it."""
 
     spec: LatticeSpec
-    shape: Solid | Compound
+    occ: TopoDS_Shape  # the solid, or a compound of solids (with kept fragments)
     check: BrepCheck
     dropped_fragments: list[float] = field(default_factory=list)
     stage_seconds: dict[str, float] = field(default_factory=dict)
     boxes_per_cell: int = 0
     max_poles: int = 0  # the most poles any chart surface needed
+
+    @property
+    def shape(self) -> Solid | Compound:
+        """The body as a build123d Solid (or Compound of solids), to keep modelling with.
+        Imported here: build123d adds ~2 s to a command that only writes files."""
+        from build123d import Compound, Solid
+
+        if self.check.solids == 1:
+            return Solid(self.occ)
+        return Compound(self.occ)
 
     @property
     def volume_fraction(self) -> float:
@@ -92,14 +107,13 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         times["fit"] = times.get("fit", 0.0) + time.perf_counter() - t1
         t1 = time.perf_counter()
         asm, _ = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
-        solids = [Solid(s) for s in asm.solids]
-        if not solids:
+        if not asm.solids:
             raise ValidationError("no solid was built")
-        shape = solids[0] if len(solids) == 1 else Compound(children=solids)
+        shape = asm.solids[0] if len(asm.solids) == 1 else as_compound(asm.solids)
         times["assemble"] = times.get("assemble", 0.0) + time.perf_counter() - t1
         t2 = time.perf_counter()
         progress.step("checking validity and deviation")
-        check = check_brep(shape.wrapped if len(solids) == 1 else as_compound(asm.solids),
+        check = check_brep(shape,
                            spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size),
                            sample=sample_faces(asm, spec.cells) if math.prod(spec.cells) > 3 else None)
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2

@@ -169,7 +169,7 @@ def _cmd_brep(args: argparse.Namespace) -> int:
     if failed:
         params["FLAGGED"] = "; ".join(failed)
     t0 = time.perf_counter()
-    size = export_step(result.shape, args.output, params, name=name)
+    size = export_step(result.occ, args.output, params, name=name)
     report["seconds"]["step_write"] = time.perf_counter() - t0
     report["step_bytes"] = size
     report["output"] = args.output
@@ -177,7 +177,7 @@ def _cmd_brep(args: argparse.Namespace) -> int:
         from .preview import render_png, shape_mesh
 
         progress.step(f"rendering {args.preview}")
-        render_png(shape_mesh(result.shape.wrapped, 0.01 * spec.cell_size * max(spec.cells)), args.preview,
+        render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * max(spec.cells)), args.preview,
                    title=_title(spec))
         report["preview"] = args.preview
     if args.mesh:

@@ -1,8 +1,9 @@
 """STEP output in millimetres, with the design parameters in the file header.
 
-build123d's export_step does the writer set-up (units, product name from the label,
-pcurves, timestamp); the header's FILE_DESCRIPTION is then replaced by the design
-parameters so any CAD user can see what the file is (type, network, porosity, c, ...).
+Written with OCCT's STEPControl_Writer directly (no build123d import on the command line's
+path: it costs ~2 s of start-up): units mm, pcurves on, a fixed timestamp so the same inputs
+give the same bytes, the product named after the lattice, and FILE_DESCRIPTION holding the
+design parameters (type, network, porosity, c, ...) so any CAD user can see what the file is.
 
 Pcurves are written by default: without them a reader re-projects the edges and the
 re-read volume moves by up to 4e-4 (diamond cell); with them it agrees to 1e-11.
@@ -21,24 +22,22 @@ import math
 import os
 import re
 
-from build123d import PrecisionMode, Shape, Unit, export_step as _bd_export_step
+from OCP.APIHeaderSection import APIHeaderSection_MakeHeader
 from OCP.BRep import BRep_Tool
+from OCP.collections import HArray1_TCollection_HAsciiString
+from OCP.IFSelect import IFSelect_ReturnStatus
 from OCP.Interface import Interface_Static
-from OCP.STEPControl import STEPControl_Controller
+from OCP.Message import Message, Message_Gravity
+from OCP.STEPControl import STEPControl_AsIs, STEPControl_Controller, STEPControl_Writer
+from OCP.TCollection import TCollection_HAsciiString
 from OCP.TopAbs import TopAbs_EDGE
 from OCP.TopExp import TopExp_Explorer
-from OCP.TopoDS import TopoDS
+from OCP.TopoDS import TopoDS, TopoDS_Shape
 
 from . import __version__
 from .fileio import atomic_output
 
 FIXED_TIMESTAMP = "2000-01-01T00:00:00"
-
-
-def _step_string(text: str) -> str:
-    """A STEP string literal: ASCII, apostrophes doubled."""
-    clean = text.encode("ascii", "replace").decode("ascii").replace("'", "''")
-    return f"'{clean}'"
 
 
 def describe_parameters(parameters: dict) -> list[str]:
@@ -50,27 +49,44 @@ def describe_parameters(parameters: dict) -> list[str]:
     return items
 
 
-def export_step(shape: Shape, path: str | os.PathLike, parameters: dict | None = None,
+def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
                 name: str | None = None, write_pcurves: bool = True, reproducible: bool = True) -> int:
-    """Write shape as STEP (mm); returns the file size in bytes. Written atomically."""
-    if name:
-        shape.label = name
-    buf = io.BytesIO()
-    STEPControl_Controller.Init_s()  # before setting a value: a first Init resets the statics
-    Interface_Static.SetRVal_s("write.precision.val", model_uncertainty(shape.wrapped))
-    _bd_export_step(shape, buf, unit=Unit.MM, write_pcurves=write_pcurves, precision_mode=PrecisionMode.SESSION,
-                    timestamp=FIXED_TIMESTAMP if reproducible else None)
-    text = buf.getvalue().decode("latin-1")
+    """Write a shape (TopoDS_Shape or build123d Shape) as STEP (mm); returns the file size in
+    bytes. Written atomically."""
+    occ = shape if isinstance(shape, TopoDS_Shape) else shape.wrapped
+    for printer in Message.DefaultMessenger_s().Printers():
+        printer.SetTraceLevel(Message_Gravity.Message_Fail)
+    STEPControl_Controller.Init_s()  # before setting values: a first Init resets the statics
+    Interface_Static.SetCVal_s("write.step.unit", "MM")
+    Interface_Static.SetIVal_s("write.surfacecurve.mode", int(write_pcurves))
+    Interface_Static.SetIVal_s("write.precision.mode", 2)  # the value below
+    Interface_Static.SetRVal_s("write.precision.val", model_uncertainty(occ))
+    Interface_Static.SetCVal_s("write.step.product.name", name or "tpms-cad lattice")
+    writer = STEPControl_Writer()
+    if writer.Transfer(occ, STEPControl_AsIs) != IFSelect_ReturnStatus.IFSelect_RetDone:
+        raise RuntimeError("the shape could not be translated to STEP")
+    header = APIHeaderSection_MakeHeader(writer.Model())
+    header.SetName(TCollection_HAsciiString(_ascii(name or "tpms-cad lattice")))
+    header.SetOriginatingSystem(TCollection_HAsciiString(f"tpms-cad {__version__}"))
+    if reproducible:
+        header.SetTimeStamp(TCollection_HAsciiString(FIXED_TIMESTAMP))
     if parameters:
-        desc = ",".join(_step_string(s) for s in describe_parameters(parameters))
-        text, count = re.subn(r"FILE_DESCRIPTION\s*\(\s*\(.*?\)\s*,", f"FILE_DESCRIPTION(({desc}),", text,
-                              count=1, flags=re.S)
-        if count != 1:
-            raise RuntimeError("STEP header has no FILE_DESCRIPTION to record the parameters in")
-    data = text.encode("latin-1")
+        items = describe_parameters(parameters)
+        desc = HArray1_TCollection_HAsciiString(1, len(items))
+        for k, item in enumerate(items):
+            desc.SetValue(k + 1, TCollection_HAsciiString(_ascii(item)))
+        header.SetDescription(desc)
+    buf = io.BytesIO()
+    if writer.WriteStream(buf) != IFSelect_ReturnStatus.IFSelect_RetDone:
+        raise RuntimeError("writing the STEP file failed")
+    data = buf.getvalue()
     with atomic_output(path, "wb") as fh:
         fh.write(data)
     return len(data)
+
+
+def _ascii(text: str) -> str:
+    return text.encode("ascii", "replace").decode("ascii")
 
 
 def model_uncertainty(shape) -> float:
