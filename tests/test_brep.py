@@ -20,16 +20,17 @@ FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2), ("primitiv
 SLOW = [case for case in GRID if case not in FAST]
 
 
-def _check_case(name, porosity, cells, tmp_path):
-    spec = make_spec(name, porosity=porosity, cells=cells)
+def _check_case(name, porosity, cells, tmp_path, tolerance=None):
+    spec = make_spec(name, porosity=porosity, cells=cells, tolerance=tolerance)
     result = build_brep(spec)
     c = result.check
     assert c.valid, result.report()
     assert c.solids == 1 and c.shells == 1  # a sheet is one piece (corner fragments dropped, reported)
     assert c.free_edges == 0
     assert c.volume > 0
-    assert abs(result.volume_fraction - spec.volume_fraction) <= 0.002
-    assert c.deviation_max is not None and c.deviation_max <= spec.tolerance
+    assert abs(result.volume_fraction - spec.volume_fraction) <= 0.001
+    # the surfaces' share of the tolerance budget, by the independent check
+    assert c.deviation_max is not None and c.deviation_max <= 0.5 * spec.tolerance
     assert c.deviation_points > 1000
     assert c.max_edge_tolerance <= spec.tolerance
     assert c.faces_by_kind.get("bsplinesurface", 0) > 0 and c.faces_by_kind.get("plane", 0) > 0
@@ -40,7 +41,8 @@ def _check_case(name, porosity, cells, tmp_path):
     again = import_step(str(path))
     rc = check_brep(again.wrapped)
     assert rc.valid and rc.solids == 1 and rc.free_edges == 0
-    assert abs(volume(again.wrapped) / c.volume - 1) < 1e-6
+    assert rc.faces == c.faces  # the reader split or merged nothing
+    assert abs(volume(again.wrapped, 1e-9) / volume(result.shape.wrapped, 1e-9) - 1) < 1e-6
     params = read_step_parameters(path)
     assert params["surface"] == name and float(params["porosity"]) == pytest.approx(porosity)
     assert float(params["level"]) == pytest.approx(spec.level, rel=1e-9)
@@ -58,13 +60,70 @@ def test_brep_seed_grid(name, porosity, cells, tmp_path):
     _check_case(name, porosity, cells, tmp_path)
 
 
+@pytest.mark.parametrize("name", ["gyroid", "diamond"])
+@pytest.mark.parametrize("share", [1e-2, 1e-5])
+def test_tolerance_drives_the_fit(name, share, tmp_path):
+    """A loose tolerance still gives a valid solid within it (VF within 0.001), a tight one works too."""
+    result = _check_case(name, 0.7, 1, tmp_path, tolerance=share)
+    assert result.check.deviation_max > 0.02 * share  # spent, not 100x inside
+
+
+def test_looser_tolerance_gives_fewer_poles():
+    poles = [build_brep(make_spec("gyroid", porosity=0.7, tolerance=t)).max_poles for t in (1e-3, 1e-4)]
+    assert poles[0] < poles[1]
+
+
+def _plane_faces(shape):
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.GeomAbs import GeomAbs_Plane
+
+    from tpms_cad.verify import _faces, face_area
+    return [face_area(f) for f in _faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Plane]
+
+
+def _regions_on_outer_faces(spec, n=400):
+    """Connected regions of the solid on the six outer faces, counted on a raster (scipy)."""
+    import numpy as np
+    from scipy import ndimage
+
+    size = spec.box_size[0]
+    g = (np.arange(n) + 0.5) * size / n
+    A, B = np.meshgrid(g, g, indexing="ij")
+    count = 0
+    for axis in range(3):
+        for value in (0.0, size):
+            pts = np.zeros((n, n, 3))
+            b, c = [a for a in range(3) if a != axis]
+            pts[..., axis], pts[..., b], pts[..., c] = value, A, B
+            f = spec.surface.field(pts, spec.cell_size)
+            inside = np.abs(f) <= spec.level if spec.network == "sheet" else f <= spec.level
+            count += ndimage.label(inside)[1]
+    return count
+
+
 def test_lattice_reuses_the_cell_and_caps_only_the_outside():
     one = build_brep(make_spec("primitive", porosity=0.6, cells=1))
-    two = build_brep(make_spec("primitive", porosity=0.6, cells=2))
+    spec2 = make_spec("primitive", porosity=0.6, cells=2)
+    two = build_brep(spec2)
     k1, k2 = one.check.faces_by_kind, two.check.faces_by_kind
     assert k2["bsplinesurface"] == 8 * k1["bsplinesurface"]  # every cell's charts, no more
-    assert k2["plane"] == 4 * k1["plane"]  # caps on the outer boundary only (area grows 4x)
+    caps1, caps2 = _plane_faces(one.shape.wrapped), _plane_faces(two.shape.wrapped)
+    assert sum(caps2) == pytest.approx(4 * sum(caps1), rel=1e-9)  # caps on the outer boundary only
+    assert len(caps2) == _regions_on_outer_faces(spec2)  # one cap per connected region, not per box
     assert two.check.volume == pytest.approx(8 * one.check.volume, rel=1e-6)
+
+
+def test_step_uncertainty_covers_every_edge(tmp_path):
+    """STEP has no edge tolerances: OCCT's reader re-makes the pcurves of edges whose gap
+    exceeds the file's uncertainty (it did, and the re-read diamond 0.9 moved by 5e-4)."""
+    import re
+
+    spec = make_spec("diamond", porosity=0.9)
+    result = build_brep(spec)
+    path = tmp_path / "d.step"
+    export_step(result.shape, path, spec.describe())
+    value = float(re.search(r"LENGTH_MEASURE\(([^)]*)\)", path.read_text()).group(1))
+    assert result.check.max_edge_tolerance <= value <= 2 * result.check.max_edge_tolerance
 
 
 def test_same_inputs_give_byte_identical_step(tmp_path):
@@ -103,8 +162,8 @@ def test_solid_network_cell(name):
     spec = make_spec(name, network="solid", porosity=0.6)
     result = build_brep(spec)
     assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
-    assert abs(result.volume_fraction - 0.4) <= 0.002
-    assert result.check.deviation_max <= spec.tolerance
+    assert abs(result.volume_fraction - 0.4) <= 0.001
+    assert result.check.deviation_max <= 0.5 * spec.tolerance
 
 
 def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
@@ -137,4 +196,4 @@ def test_a_thick_gyroid_sheet_falls_back_to_eighth_boxes():
     assert result.boxes_per_cell == 8
     assert result.failures() == []
     assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
-    assert result.volume_fraction == pytest.approx(0.7, abs=0.002)
+    assert result.volume_fraction == pytest.approx(0.7, abs=0.001)
