@@ -1,20 +1,23 @@
-"""Benchmark: time, peak memory, faces, STEP size and deviation of B-rep cells and lattices.
+"""Benchmark the command a user types: wall time, peak memory, faces, STEP size, deviation.
 
-    python scripts/bench.py                       # P G D I-WP at porosity 0.7, N = 1..4, 2 jobs
-    python scripts/bench.py --cells 1 2 --repeat 3 --jobs 1
+    python scripts/bench.py                  # P G D I-WP at porosity 0.7, N = 1, 2, 4; 6 for G and I-WP;
+                                             # and G, D cells at tolerance 1e-2 ... 1e-5 L
+    python scripts/bench.py --cells 1 2 --no-tolerances --no-large
 
-Every case runs in a fresh process, so its peak memory is its own. The biggest cases start
-first (they set the wall time and the memory high-water mark). Writes docs/benchmarks.md (the
-README quotes it). Speed targets live here, not in tests.
+Every case is `tpms-cad unitcell|lattice ... --json --quiet -o case.step` in a fresh process,
+timed from its start (Python start-up, imports and the level solve included) to its exit; its
+peak RSS is that process's own (one case at a time, in a worker process of its own). Writes
+docs/benchmarks.md, which the README quotes. Speed and size targets live here, not in tests.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import resource
-import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -22,76 +25,99 @@ from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-from tpms_cad import __version__, build_brep, export_step, make_spec  # noqa: E402
+from tpms_cad import __version__  # noqa: E402
+
+CLI = [sys.executable, "-m", "tpms_cad.cli"]
 
 
-def run_case(case: tuple[str, float, int, int]) -> dict:
-    name, porosity, cells, repeat = case
-    build, write, result, size = [], [], None, 0
-    for _ in range(repeat):
-        spec = make_spec(name, porosity=porosity, cells=cells)  # level solve is cached after the first
+def run_case(case: tuple[str, float, int, float | None]) -> dict:
+    """One command in a child process (this worker runs only it, so RUSAGE_CHILDREN is its own)."""
+    name, porosity, cells, tolerance = case
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "case.step")
+        cmd = ["unitcell"] if cells == 1 else ["lattice", "--cells", str(cells)]
+        cmd += ["--type", name, "--porosity", str(porosity), "--json", "--quiet", "-o", out]
+        if tolerance is not None:
+            cmd += ["--tolerance", f"{tolerance:g}"]
         t0 = time.perf_counter()
-        result = build_brep(spec)
-        t1 = time.perf_counter()
-        with tempfile.TemporaryDirectory() as tmp:
-            size = export_step(result.shape, os.path.join(tmp, "b.step"), spec.describe())
-        build.append(t1 - t0)
-        write.append(time.perf_counter() - t1)
-    assert result is not None
-    rep = result.report()
-    row = {
-        "type": name, "porosity": porosity, "cells": cells, "runs": repeat,
-        "build_s": statistics.median(build), "write_s": statistics.median(write),
-        "faces": rep["faces"], "bspline": rep["faces_by_kind"].get("bsplinesurface", 0),
-        "planar": rep["faces_by_kind"].get("plane", 0), "step_mb": size / 1e6,
-        "deviation": rep["deviation_max_over_cell"], "vf_error": rep["volume_fraction"] - spec.volume_fraction,
-        "valid": rep["valid"] and rep["free_edges"] == 0 and not rep["failures"],
-        "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-    }
-    print(f"{name:10} N={cells}  build {row['build_s']:7.1f} s  write {row['write_s']:6.1f} s  {row['faces']:6d} faces  "
-          f"{row['step_mb']:7.1f} MB  peak {row['peak_mb']:6.0f} MB  valid {row['valid']}", flush=True)
+        proc = subprocess.run(CLI + cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        size = os.path.getsize(out) if os.path.exists(out) else 0
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    row = {"type": name, "porosity": porosity, "cells": cells, "tolerance": tolerance, "wall_s": wall,
+           "peak_mb": peak, "step_mb": size / 1e6, "ok": proc.returncode == 0,
+           "command": "tpms-cad " + " ".join(cmd[:-2] + ["-o", "case.step"])}
+    if proc.returncode == 0:
+        rep = json.loads(proc.stdout)
+        row.update(faces=rep["faces"], bspline=rep["faces_by_kind"].get("bsplinesurface", 0),
+                   planar=rep["faces_by_kind"].get("plane", 0), deviation=rep["deviation_max_over_cell"],
+                   vf_error=rep["volume_fraction"] - rep["volume_fraction_target"],
+                   edge_tol=rep["max_edge_tolerance_mm"] / rep["parameters"]["cell_size"],
+                   tolerance=rep["parameters"]["tolerance"], valid=not rep["failures"])
+    else:
+        row["error"] = (proc.stderr.strip().splitlines() or ["?"])[-1]
+    print(f"{name:10} N={cells} tol={row['tolerance']}  {wall:6.1f} s  {row['step_mb']:7.2f} MB  "
+          f"peak {peak:6.0f} MB  {row.get('faces', '-')} faces  ok {row['ok']}", flush=True)
     return row
+
+
+def _table(rows: list[dict], tolerance_column: bool) -> list[str]:
+    head = "| type | cells | " + ("tolerance / L | " if tolerance_column else "") + \
+           "wall (s) | STEP (MB) | faces (B-spline + planar) | max deviation / L | max edge tol / L " \
+           "| VF error | all checks pass | peak RSS (MB) |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        tol = f"{r['tolerance']:.0e} | " if tolerance_column else ""
+        if not r["ok"]:
+            lines.append(f"| {r['type']} | {r['cells']}³ | {tol}{r['wall_s']:.1f} | failed: {r['error']} |")
+            continue
+        lines.append(
+            f"| {r['type']} | {r['cells']}³ | {tol}{r['wall_s']:.1f} | {r['step_mb']:.2f} "
+            f"| {r['faces']} ({r['bspline']} + {r['planar']}) | {r['deviation']:.1e} | {r['edge_tol']:.1e} "
+            f"| {r['vf_error']:+.1e} | {r['valid']} | {r['peak_mb']:.0f} |")
+    return lines
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--types", nargs="+", default=["primitive", "gyroid", "diamond", "iwp"])
     ap.add_argument("--porosity", type=float, default=0.7)
-    ap.add_argument("--cells", type=int, nargs="+", default=[1, 2, 3, 4])
-    ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "benchmarks.md"))
+    ap.add_argument("--cells", type=int, nargs="+", default=[1, 2, 4])
+    ap.add_argument("--no-large", action="store_true", help="skip the 6x6x6 gyroid and I-WP")
+    ap.add_argument("--no-tolerances", action="store_true", help="skip the tolerance table (G, D cells)")
+    ap.add_argument("--jobs", type=int, default=1, help="cases at a time (1: times are not shared with another case)")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"))
     args = ap.parse_args()
-    cases = [(name, args.porosity, n, args.repeat) for name in args.types for n in args.cells]
-    by_size = sorted(cases, key=lambda c: (-c[2], c[0] != "iwp"))  # largest first: shortest wall time
+    main_cases = [(name, args.porosity, n, None) for name in args.types for n in args.cells]
+    if not args.no_large:
+        main_cases += [(name, args.porosity, 6, None) for name in ("gyroid", "iwp") if name in args.types]
+    tol_cases = [] if args.no_tolerances else [
+        (name, args.porosity, 1, t) for name in ("gyroid", "diamond") for t in (1e-2, 1e-3, 1e-4, 1e-5)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs, max_tasks_per_child=1) as pool:
-        done = dict(zip(by_size, pool.map(run_case, by_size)))
+        rows = list(pool.map(run_case, main_cases + tol_cases))
     wall = time.perf_counter() - t0
-    rows = [done[c] for c in cases]
     lines = [
         "# Benchmarks",
         "",
         f"Made by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on {datetime.now(timezone.utc):%Y-%m-%d}, "
         f"tpms-cad {__version__}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}.",
-        f"{args.jobs} cases at a time, each in its own process; {wall / 60:.0f} min in all. Build = skeleton,",
-        "fit, assemble and every check (validity, free edges, volume, deviation); write = STEP export;",
-        f"median of {args.repeat} run(s). The level solve (about 4 s per type, cached) is not included.",
-        "Peak RSS is the case's own process.",
+        f"Python {platform.python_version()}; {args.jobs} case(s) at a time, {wall / 60:.0f} min in all.",
         "",
-        "| type | porosity | cells | build (s) | STEP write (s) | faces (B-spline + planar) | STEP (MB) "
-        "| max deviation / L | VF error | all checks pass | peak RSS (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "Each row is one command as a user types it (`tpms-cad unitcell ...` or `tpms-cad lattice --cells N ...`,",
+        f"porosity {args.porosity}, 1 mm cells, STEP written), timed from process start to exit: Python start-up,",
+        "imports, the level solve, the B-rep build, every check (validity, free edges, volume, deviation) and",
+        "the STEP write. Peak RSS is the command's own process. Deviation and edge tolerance are relative to",
+        "the cell size L; the default tolerance is 1e-3 L.",
+        "",
     ]
-    for r in rows:
-        lines.append(
-            f"| {r['type']} | {r['porosity']} | {r['cells']}³ | {r['build_s']:.1f} | {r['write_s']:.1f} "
-            f"| {r['faces']} ({r['bspline']} + {r['planar']}) | {r['step_mb']:.1f} | {r['deviation']:.1e} "
-            f"| {r['vf_error']:+.1e} | {r['valid']} | {r['peak_mb']:.0f} |"
-        )
+    lines += _table(rows[: len(main_cases)], False)
+    if tol_cases:
+        lines += ["", "## Size and time against tolerance (unit cells)", ""]
+        lines += _table(rows[len(main_cases):], True)
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 
