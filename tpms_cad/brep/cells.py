@@ -200,9 +200,10 @@ def root_clearance(samples: np.ndarray, planes: np.ndarray, levels: list[float])
 
 
 def sample_lattice(spec: LatticeSpec, n: int) -> np.ndarray:
-    """F on n^3 points per cell (sample index i at i L / n): everything in the skeleton reads it."""
-    g = np.arange(n) * spec.cell_size / n
-    return spec.surface.field(np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1), spec.cell_size)
+    """F on n^3 points per cell (sample index i at i L / n): everything in the skeleton reads it.
+    The phases go in as broadcast axes, so each cos(X) is taken n times, not n^3."""
+    g = np.arange(n) * (2 * np.pi / n)
+    return np.ascontiguousarray(spec.surface.value(g[:, None, None], g[None, :, None], g[None, None, :]))
 
 
 def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -> CellSkeleton:
@@ -378,16 +379,29 @@ def _endpoint_ref(sk: CellSkeleton, level: int, face: FaceKey, rc: np.ndarray) -
         "such as c = 0 of a solid network; a level or porosity a little different avoids it")
 
 
-def _refine_in_plane(sk: CellSkeleton, level: float, pts: np.ndarray, axis: int, iterations: int = 5) -> np.ndarray:
+def _refine_in_plane(sk: CellSkeleton, level: np.ndarray, pts: np.ndarray, axis: np.ndarray,
+                     iterations: int = 5) -> np.ndarray:
+    """Newton onto F = level inside each point's box-face plane (the gradient's `axis`
+    component dropped); level and axis per point, so every curve of the cell goes in one batch."""
     surf, L = sk.spec.surface, sk.spec.cell_size
     p = pts.copy()
+    keep = np.ones((len(p), 3))
+    keep[np.arange(len(p)), axis] = 0.0
     for _ in range(iterations):
         f = surf.field(p, L) - level
-        g = surf.field_gradient(p, L)
-        g[:, axis] = 0.0
+        g = surf.field_gradient(p, L) * keep
         g2 = np.einsum("ij,ij->i", g, g)
         p -= (f / np.maximum(g2, 1e-300))[:, None] * g
     return p
+
+
+def _refine_batch(sk: CellSkeleton, pieces: list[tuple[np.ndarray, float, int]]) -> list[np.ndarray]:
+    """_refine_in_plane over many (points, level, axis) pieces at once."""
+    sizes = [len(p) for p, _, _ in pieces]
+    level = np.concatenate([np.full(n, s) for n, (_, s, _) in zip(sizes, pieces)])
+    axis = np.concatenate([np.full(n, a) for n, (_, _, a) in zip(sizes, pieces)])
+    done = _refine_in_plane(sk, level, np.concatenate([p for p, _, _ in pieces]), axis)
+    return np.split(done, np.cumsum(sizes)[:-1])
 
 
 def _resample(points: np.ndarray, count: int) -> np.ndarray:
@@ -406,25 +420,33 @@ def curve_sample_spacing(spec: LatticeSpec) -> float:
 
 def _trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
     spacing = curve_sample_spacing(sk.spec)
+    found = []  # (face, level index, start, end, contour points)
     for face in template_keys(sk.m):
         arr = _face_samples(sk, samples, face)
         for li, s in enumerate(sk.levels):
-            index = 0
             for contour in find_contours(arr, s):
                 if np.allclose(contour[0], contour[-1]) and len(contour) > 2:
                     raise ValidationError(
                         f"a closed level curve lies inside box face {face}; use more boxes per cell")
                 start = _endpoint_ref(sk, li, face, contour[0])
                 end = _endpoint_ref(sk, li, face, contour[-1])
-                pts = _refine_in_plane(sk, s, _face_point(sk, face, contour), face[0])
-                length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-                count = int(np.clip(np.ceil(length / spacing), 12, 400))
-                pts = _refine_in_plane(sk, s, _resample(pts, count), face[0])
-                pts[0] = root_point(sk, start)
-                pts[-1] = root_point(sk, end)
-                sk.curves[("curve", face, li, index)] = Curve(li, face, index, start, end, pts)
-                sk.curves_on.setdefault(face, []).append(("curve", face, li, index))
-                index += 1
+                found.append((face, li, start, end, _face_point(sk, face, contour)))
+    if not found:
+        return
+    rough = _refine_batch(sk, [(pts, sk.levels[li], face[0]) for face, li, _, _, pts in found])
+    resampled = []
+    for pts in rough:
+        length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+        resampled.append(_resample(pts, int(np.clip(np.ceil(length / spacing), 12, 400))))
+    refined = _refine_batch(sk, [(pts, sk.levels[f[1]], f[0][0]) for pts, f in zip(resampled, found)])
+    index: dict[tuple, int] = {}
+    for (face, li, start, end, _), pts in zip(found, refined):
+        k = index.get((face, li), 0)
+        index[(face, li)] = k + 1
+        pts[0] = root_point(sk, start)
+        pts[-1] = root_point(sk, end)
+        sk.curves[("curve", face, li, k)] = Curve(li, face, k, start, end, pts)
+        sk.curves_on.setdefault(face, []).append(("curve", face, li, k))
 
 
 # --- charts in boxes --------------------------------------------------------------------------
@@ -492,6 +514,7 @@ def loop_points(sk: CellSkeleton, loop: list[Use]) -> np.ndarray:
 
 def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
     m, L, delta = sk.m, sk.spec.cell_size, sk.delta
+    pending = []  # (box, level, loop, vertices, normals) of each chart, axes found in one batch
     for box in np.ndindex(m, m, m):
         ii = [sk.span(box[a]) for a in range(3)]
         block = samples[np.ix_(*ii)]
@@ -522,26 +545,34 @@ def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
                 taken.add(label)
                 mask = comp == label
                 g = sk.spec.surface.field_gradient(verts[mask], L) * sk.signs[li]
-                nrm = g / np.linalg.norm(g, axis=1, keepdims=True)
-                mean = cone_axis(nrm)
-                cone = float(np.degrees(np.arccos(np.clip(nrm @ mean, -1, 1))).max())
-                if cone > 80.0:
-                    raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; use more boxes per cell")
-                sk.charts.append(Chart(box, li, loop, mean, cone, verts[mask], nrm))
+                pending.append((box, li, loop, verts[mask], g / np.linalg.norm(g, axis=1, keepdims=True)))
+    axes = cone_axes([p[4] for p in pending])
+    for (box, li, loop, verts, nrm), axis in zip(pending, axes):
+        cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
+        if cone > 80.0:
+            raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; use more boxes per cell")
+        sk.charts.append(Chart(box, li, loop, axis, cone, verts, nrm))
 
 
-def cone_axis(normals: np.ndarray, iterations: int = 300) -> np.ndarray:
-    """The axis of (nearly) the narrowest cone holding all unit normals.
+def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 256) -> np.ndarray:
+    """For each set of unit normals, the axis of (nearly) the narrowest cone holding them.
 
     Steps toward the worst-served normal with shrinking weights (Badoiu-Clarkson); it makes
     the height fields flatter than the mean normal does (D at porosity 0.5: 68 -> 55 deg).
-    """
-    w = normals.mean(axis=0)
-    w /= np.linalg.norm(w)
+    All charts go in one batch (padded with their own first normal) on an evenly strided
+    sample of at most `sample` normals each: the axis needs the spread, not every vertex."""
+    if not normals:
+        return np.zeros((0, 3))
+    picked = [n[:: max(1, len(n) // sample)] for n in normals]
+    size = max(len(p) for p in picked)
+    N = np.stack([np.concatenate([p, np.repeat(p[:1], size - len(p), axis=0)]) for p in picked])
+    w = np.stack([p.mean(axis=0) for p in picked])
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    rows = np.arange(len(N))
     for k in range(iterations):
-        worst = normals[int(np.argmin(normals @ w))]
+        worst = N[rows, np.argmin(np.einsum("cnk,ck->cn", N, w), axis=1)]
         w = w + (worst - w) / (k + 2)
-        w /= np.linalg.norm(w)
+        w /= np.linalg.norm(w, axis=1, keepdims=True)
     return w
 
 
