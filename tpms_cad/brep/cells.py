@@ -245,6 +245,9 @@ def _skeleton_on(sk: CellSkeleton, samples: np.ndarray) -> CellSkeleton:
     _trace_curves(sk, samples)
     _find_charts(sk, samples)
     _find_caps(sk)
+    from .merge import merge_charts  # merge builds on this module
+
+    merge_charts(sk)
     return sk
 
 

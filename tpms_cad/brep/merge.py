@@ -1,0 +1,89 @@
+"""Merge neighbouring charts across box faces inside the cell: fewer, larger B-spline faces.
+
+The uniform box grid cuts the level surfaces into more disks than a height field needs (an
+I-WP cell into 528). Two charts of the same level that share exactly one level curve on a box
+face inside the cell (never on the cell's own boundary planes, where lattices are cut and
+capped) are one disk again once that curve is removed; they are merged when the union's
+normals still fit in a cone of MERGE_CONE_DEG and their boundaries touch nowhere else (a pinch
+would make the union an annulus). Narrowest unions go first; each round merges disjoint pairs,
+until none qualifies. Everything stays deterministic: ties break by chart order.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .cells import CellSkeleton, Chart, Use, VertexRef, cone_axes
+
+MERGE_CONE_DEG = 65.0  # height fields up to here fit with few poles and project one-to-one
+
+
+def _vertices(sk: CellSkeleton, loop: list[Use]) -> set[VertexRef]:
+    out = set()
+    for use in loop:
+        curve = sk.curves[use.key]
+        out |= {curve.start.shifted(use.offset), curve.end.shifted(use.offset)}
+    return out
+
+
+def _joined(sk: CellSkeleton, a: list[Use], b: list[Use], key: tuple) -> list[Use] | None:
+    """The loop of the union of two disks along the curve `key`, or None if they also touch
+    elsewhere (the union would not be a disk)."""
+    ia = next(i for i, u in enumerate(a) if u.key == key)
+    ib = next(i for i, u in enumerate(b) if u.key == key)
+    if a[ia].offset != b[ib].offset:
+        return None
+    curve = sk.curves[key]
+    ends = {curve.start.shifted(a[ia].offset), curve.end.shifted(a[ia].offset)}
+    if a[ia].reversed == b[ib].reversed:  # walk b the other way round
+        b = [Use(u.kind, u.key, u.offset, not u.reversed) for u in reversed(b)]
+        ib = len(b) - 1 - ib
+    a = a[ia + 1:] + a[:ia]
+    b = b[ib + 1:] + b[:ib]
+    if not a or not b or _vertices(sk, a) & _vertices(sk, b) != ends:
+        return None
+    return a + b
+
+
+def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
+    """Merge charts in place (sk.charts), and drop the curves that no face bounds any more."""
+    charts = list(sk.charts)
+    while True:
+        owners: dict[tuple, list[int]] = {}
+        for i, chart in enumerate(charts):
+            for use in chart.loop:
+                if use.key[1][1] != 0:  # a box face inside the cell
+                    owners.setdefault(use.key, []).append(i)
+        pairs: dict[tuple[int, int], list[tuple]] = {}
+        for key, own in owners.items():
+            if len(own) == 2 and own[0] != own[1]:
+                pairs.setdefault((min(own), max(own)), []).append(key)
+        candidates = sorted((pair, keys[0]) for pair, keys in pairs.items() if len(keys) == 1)
+        if not candidates:
+            break
+        normals = [np.concatenate([charts[i].mesh_normals, charts[j].mesh_normals]) for (i, j), _ in candidates]
+        axes = cone_axes(normals)
+        cones = [float(np.degrees(np.arccos(np.clip(n @ w, -1, 1))).max()) for n, w in zip(normals, axes)]
+        merged: dict[int, Chart] = {}
+        absorbed: set[int] = set()
+        for k in sorted(range(len(candidates)), key=lambda k: (cones[k], k)):
+            (i, j), key = candidates[k]
+            if cones[k] > cone_limit or {i, j} & (set(merged) | absorbed):
+                continue
+            loop = _joined(sk, charts[i].loop, charts[j].loop, key)
+            if loop is None:
+                continue
+            a, b = charts[i], charts[j]
+            merged[i] = Chart(a.box, a.level, loop, axes[k], cones[k],
+                              np.concatenate([a.mesh_vertices, b.mesh_vertices]), normals[k])
+            absorbed.add(j)
+        if not merged:
+            break
+        charts = [merged.get(i, c) for i, c in enumerate(charts) if i not in absorbed]
+    sk.charts = charts
+    bounding = {use.key for chart in charts for use in chart.loop}
+    bounding |= {use.key for loops in sk.caps.values() for cap in loops for use in cap.loop}
+    for key in [k for k in sk.curves if k not in bounding]:
+        del sk.curves[key]
+    for face, keys in sk.curves_on.items():
+        sk.curves_on[face] = [k for k in keys if k in sk.curves]
