@@ -150,11 +150,15 @@ def test_public_api_returns_build123d_solids():
     import tpms_cad
     from build123d import Solid
 
+    from tpms_cad.verify import bounding_box
+
     cell = tpms_cad.unit_cell("P", porosity=0.7, cell_size=2.0)
     assert isinstance(cell, Solid) and cell.is_valid
-    assert cell.volume == pytest.approx(0.3 * 8.0, abs=0.002 * 8.0)
-    bb = cell.bounding_box()
-    assert bb.min.X == pytest.approx(0, abs=1e-5) and bb.max.X == pytest.approx(2.0, abs=1e-5)  # box + tolerance
+    assert cell.volume == pytest.approx(0.3 * 8.0, abs=0.001 * 8.0)
+    # the faces as trimmed (build123d's bounding_box also counts the untrimmed corners of each
+    # B-spline face's (u, v) rectangle)
+    lo, hi = bounding_box(cell.wrapped, 0.01)
+    assert lo == pytest.approx((0, 0, 0), abs=1e-6) and hi == pytest.approx((2, 2, 2), abs=1e-6)
 
 
 @pytest.mark.parametrize("name", ["primitive", "gyroid"])

@@ -61,11 +61,16 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
     Interface_Static.SetIVal_s("write.surfacecurve.mode", int(write_pcurves))
     Interface_Static.SetIVal_s("write.precision.mode", 2)  # the value below
     Interface_Static.SetRVal_s("write.precision.val", model_uncertainty(occ))
-    Interface_Static.SetCVal_s("write.step.product.name", name or "tpms-cad lattice")
     writer = STEPControl_Writer()
     if writer.Transfer(occ, STEPControl_AsIs) != IFSelect_ReturnStatus.IFSelect_RetDone:
         raise RuntimeError("the shape could not be translated to STEP")
-    header = APIHeaderSection_MakeHeader(writer.Model())
+    model = writer.Model()
+    for i in range(1, model.NbEntities() + 1):  # the writer numbers products per session ("name 2")
+        entity = model.Value(i)
+        if type(entity).__name__ == "StepBasic_Product":
+            entity.SetName(TCollection_HAsciiString(_ascii(name or "tpms-cad lattice")))
+            entity.SetId(TCollection_HAsciiString(_ascii(name or "tpms-cad lattice")))
+    header = APIHeaderSection_MakeHeader(model)
     header.SetName(TCollection_HAsciiString(_ascii(name or "tpms-cad lattice")))
     header.SetOriginatingSystem(TCollection_HAsciiString(f"tpms-cad {__version__}"))
     if reproducible:

@@ -222,7 +222,7 @@ def fit_chart(sk: CellSkeleton, chart: Chart, target: float) -> ChartSurface:
     for n in POLE_COUNTS:
         want = 2 * n + 6
         if data is None or want > grid:
-            grid = max(want, 16)
+            grid = max(want, 24)  # one raster serves pole grids up to 9 per side
             data = _chart_data(sk, chart, origin, e1, e2, w, grid)
         ext = data.hi - data.lo
         poles = tuple(int(max(DEGREE + 1, round(n * e / ext.max()))) for e in ext)

@@ -62,7 +62,7 @@ def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
         if not candidates:
             break
         normals = [np.concatenate([charts[i].mesh_normals, charts[j].mesh_normals]) for (i, j), _ in candidates]
-        axes = cone_axes(normals)
+        axes = cone_axes(normals, sample=128)
         cones = [float(np.degrees(np.arccos(np.clip(n @ w, -1, 1))).max()) for n, w in zip(normals, axes)]
         merged: dict[int, Chart] = {}
         absorbed: set[int] = set()
