@@ -60,8 +60,8 @@ def test_brep_seed_grid(name, porosity, cells, tmp_path):
     _check_case(name, porosity, cells, tmp_path)
 
 
-@pytest.mark.parametrize("name", ["gyroid", "diamond"])
-@pytest.mark.parametrize("share", [1e-2, 1e-5])
+@pytest.mark.parametrize("name,share", [("gyroid", 1e-2), ("diamond", 1e-2), ("gyroid", 1e-5), ("diamond", 1e-5),
+                                        ("diamond", 1e-4)])  # 1e-4: a pcurve gap once peaked between samples
 def test_tolerance_drives_the_fit(name, share, tmp_path):
     """A loose tolerance still gives a valid solid within it (VF within 0.001), a tight one works too."""
     result = _check_case(name, 0.7, 1, tmp_path, tolerance=share)

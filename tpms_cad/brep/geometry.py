@@ -133,8 +133,8 @@ class ChartSurface:
         STEP reader, which re-runs SameParameter on every edge, swaps such a pcurve for the
         closest-point one it makes itself: the faces' trimming and the re-read volume moved
         by 5e-6 (gyroid cell). A closest-point pcurve is what it would make, so it is kept."""
-        params = [c.samples(8) for c, _ in curves]
-        checks = [c.samples(16) for c, _ in curves]
+        params = [c.samples(16) for c, _ in curves]
+        checks = [c.samples(64) for c, _ in curves]  # the gap peaks between fitted samples
         pts = np.concatenate([c(t) + shift for (c, shift), t in zip(curves, params)])
         uv = np.split(self.project(pts), np.cumsum([len(t) for t in params])[:-1])
         fitted = [fit_curve(u, t, 0, knots=c.knots) for u, t, (c, _) in zip(uv, params, curves)]
