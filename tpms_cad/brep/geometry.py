@@ -214,12 +214,18 @@ def chart_error(sk: CellSkeleton, chart: Chart, cs: ChartSurface, data: _ChartDa
 
 
 def fit_chart(sk: CellSkeleton, chart: Chart, target: float) -> ChartSurface:
-    """The smallest pole grid whose surface keeps target to the level set on this chart."""
+    """A small pole grid whose surface keeps target to the level set on this chart.
+
+    After a miss the next grid is predicted from the bicubic rate (error ~ n^-4), undershot by
+    10 % and at most three steps of POLE_COUNTS on: about two fits per chart instead of five,
+    for grids at most one step above the smallest that would do."""
     e1, e2, w = chart_frame(chart.normal)
     origin = chart.mesh_vertices.mean(axis=0)
     best: ChartSurface | None = None
     data, grid = None, 0
-    for n in POLE_COUNTS:
+    k = 0
+    while k < len(POLE_COUNTS):
+        n = POLE_COUNTS[k]
         want = 2 * n + 6
         if data is None or want > grid:
             grid = max(want, 24)  # one raster serves pole grids up to 9 per side
@@ -232,6 +238,8 @@ def fit_chart(sk: CellSkeleton, chart: Chart, target: float) -> ChartSurface:
             best = cs
         if cs.error <= target:
             break
+        predicted = 0.9 * n * (cs.error / target) ** 0.25
+        k = min(max(k + 1, int(np.searchsorted(POLE_COUNTS, predicted))), k + 3)
     if best is None:
         raise ValidationError(f"no surface could be fitted to a chart in box {chart.box}")
     return best
