@@ -2,8 +2,7 @@
 
 The default run covers the seed's grid as unit cells (P, G, D, I-WP x porosity 0.5 / 0.7 /
 0.9) and 2x2x2 lattices of every type (G 0.7, P 0.5, D 0.9, I-WP 0.9 as 2x2x1). The other
-2x2x2 cases are marked slow (`pytest -m slow`, ~20 min: mostly writing and re-reading
-100-220 MB STEP files); scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
+2x2x2 cases are marked slow (`pytest -m slow`, ~5 min); scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
 at porosity 0.5-0.9 and tet-meshes it (docs/meshing.md).
 """
 
