@@ -29,12 +29,14 @@ if TYPE_CHECKING:
     from build123d import Compound, Solid
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
-# each level curve CURVE_SHARE (by the fits' own estimates; the independent check must find
-# the surfaces within half the tolerance); an edge's tolerance covers the measured gap
-# between its curve and its faces. At loose tolerances the fewest poles can bias the volume:
-# the shares are then cut until the fits' own volume-fraction error is within FIT_FRACTION_ERROR.
+# each level curve CURVE_SHARE (by the fits' own estimates); an edge's tolerance covers the
+# measured gap between its curve and its faces. The independent check then decides: when it
+# finds a face farther than DEVIATION_SHARE of the tolerance (the fit's probes missed a peak),
+# or the fewest poles bias the volume fraction by more than FIT_FRACTION_ERROR (4x4 patches at
+# 1e-2 L), the shares are cut and the cell is fitted again.
 SURFACE_SHARE = 0.4
 CURVE_SHARE = 0.2
+DEVIATION_SHARE = 0.5  # what the independent check may find, as a share of the tolerance
 FIT_FRACTION_ERROR = 5e-4
 MAX_FRACTION_ERROR = 1e-3  # the product's gate on |VF - target| (dropped fragments included)
 
@@ -118,9 +120,11 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
                            sample=sample_faces(asm, spec.cells) if math.prod(spec.cells) > 3 else None)
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
         fit_error = (check.volume + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
-        if abs(fit_error) <= FIT_FRACTION_ERROR:
+        over = (check.deviation_max or 0.0) / (DEVIATION_SHARE * spec.tolerance)
+        if abs(fit_error) <= FIT_FRACTION_ERROR and over <= 1.0:
             break
-        share *= max(0.1, 0.7 * FIT_FRACTION_ERROR / abs(fit_error))  # the bias falls about as the error
+        # both fall about as the fit error does
+        share *= max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fit_error), 1e-300), 0.8 / max(over, 1e-300)))
     poles = max(int(np.prod(cs.poles)) for cs in fit.surfaces)
     result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles)
     times["total"] = time.perf_counter() - t0
