@@ -52,6 +52,8 @@ class BrepResult:
     stage_seconds: dict[str, float] = field(default_factory=dict)
     boxes_per_cell: int = 0
     max_poles: int = 0  # the most poles any chart surface needed
+    fit_attempts: int = 1  # fits of the cell (more when the check cut the shares; times add up)
+    fit_share: float = 1.0  # the share multiplier the result was fitted with
 
     @property
     def shape(self) -> Solid | Compound:
@@ -88,6 +90,7 @@ class BrepResult:
             "dropped_fragments": len(self.dropped_fragments),
             "dropped_fragment_volume_mm3": sum(self.dropped_fragments),
             "boxes_per_cell": self.boxes_per_cell, "max_poles": self.max_poles,
+            "fit_attempts": self.fit_attempts, "fit_share": self.fit_share,
             "seconds": self.stage_seconds, "failures": self.failures(),
         }
 
@@ -103,7 +106,7 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     sk = build_skeleton(spec, m=boxes)
     times["skeleton"] = time.perf_counter() - t0
     share = 1.0
-    for _ in range(3):
+    for attempt in range(1, 4):
         t1 = time.perf_counter()
         fit = fit_template(sk, share * CURVE_SHARE * spec.tolerance, share * SURFACE_SHARE * spec.tolerance, progress)
         times["fit"] = times.get("fit", 0.0) + time.perf_counter() - t1
@@ -121,12 +124,12 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
         fit_error = (check.volume + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
         over = (check.deviation_max or 0.0) / (DEVIATION_SHARE * spec.tolerance)
-        if abs(fit_error) <= FIT_FRACTION_ERROR and over <= 1.0:
+        if (abs(fit_error) <= FIT_FRACTION_ERROR and over <= 1.0) or attempt == 3:
             break
         # both fall about as the fit error does
         share *= max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fit_error), 1e-300), 0.8 / max(over, 1e-300)))
-    poles = max(int(np.prod(cs.poles)) for cs in fit.surfaces)
-    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles)
+    poles = max((int(np.prod(cs.poles)) for cs in fit.surfaces), default=0)
+    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share)
     times["total"] = time.perf_counter() - t0
     return result
 

@@ -9,7 +9,7 @@ Pcurves are written by default: without them a reader re-projects the edges and 
 re-read volume moves by up to 4e-4 (diamond cell); with them it agrees to 1e-11.
 
 The file's uncertainty (GLOBAL_UNCERTAINTY_ASSIGNED_CONTEXT) is the shape's largest edge
-tolerance, rounded up to one digit: STEP carries no per-edge tolerances, and OCCT's reader
+tolerance, rounded up to two digits: STEP carries no per-edge tolerances, and OCCT's reader
 re-runs SameParameter on every edge against that value. The writer's default (an average,
 written to one digit) was below the gaps of some edges, so the reader replaced their pcurves
 (4-pole B-splines by lines) and the diamond 0.9 cell's re-read volume moved by 5e-4.
@@ -95,13 +95,14 @@ def _ascii(text: str) -> str:
 
 
 def model_uncertainty(shape) -> float:
-    """The largest edge tolerance, rounded up to one significant digit (as the file holds it)."""
+    """The largest edge tolerance, rounded up to two significant digits (a short number in
+    the file that still covers every edge)."""
     worst = 1e-7
     exp = TopExp_Explorer(shape, TopAbs_EDGE)
     while exp.More():
         worst = max(worst, BRep_Tool.Tolerance_s(TopoDS.Edge(exp.Current())))
         exp.Next()
-    unit = 10.0 ** math.floor(math.log10(worst))
+    unit = 10.0 ** (math.floor(math.log10(worst)) - 1)
     return math.ceil(worst / unit * (1 - 1e-12)) * unit
 
 

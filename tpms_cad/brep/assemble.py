@@ -3,9 +3,9 @@
 Each vertex, curve edge and straight edge is created once, keyed by its template element
 and its cell offset, and used by every face that borders it, so the shell is watertight by
 construction (no sewing). Curves, surfaces and pcurves are fitted once per template element
-and translated per cell; every edge carries the exact pcurve of its 3-D curve on each face
-(poles mapped into the face's frame) and a tolerance that covers the measured gap between
-them. Only the outer boundary of the whole lattice gets caps: one planar face per connected
+and translated per cell; every edge carries a compact pcurve on each face (closest points,
+on the curve's own knots; on a cap the poles mapped into the plane, exact) and a tolerance
+that covers the measured gap between curve and face. Only the outer boundary of the whole lattice gets caps: one planar face per connected
 region of each outer face (with holes), not one per box.
 """
 
@@ -46,6 +46,7 @@ class Assembly:
     faces: list[FaceRecord] = field(default_factory=list)
     solids: list[TopoDS_Solid] = field(default_factory=list)
     dropped: list[float] = field(default_factory=list)  # volumes of dropped fragments
+    kept: set[int] = field(default_factory=set)  # indices into faces of the solids kept
 
 
 @dataclass
@@ -53,7 +54,6 @@ class TemplateFit:
     """The cell's fitted geometry, shared by every cell of a lattice."""
 
     curves: dict[tuple, SplineCurve]
-    curve_errors: dict[tuple, float]
     surfaces: list[ChartSurface]
     pcurves: dict[tuple, SplineCurve]  # (chart, curve key, offset) -> (u, v) curve
     edge_gap: dict[tuple, float]  # curve key -> largest curve-surface gap over its charts
@@ -61,11 +61,9 @@ class TemplateFit:
 
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
                  progress: Progress | None = None) -> TemplateFit:
-    """Curves, chart surfaces and the exact pcurves of the curves on the charts."""
+    """Curves, chart surfaces and the pcurves of the curves on the charts."""
     progress = progress or Progress.quiet()
-    curves, errors = {}, {}
-    for key, curve in sk.curves.items():
-        curves[key], errors[key] = fit_level_curve(sk, curve, curve_target)
+    curves = {key: fit_level_curve(sk, curve, curve_target)[0] for key, curve in sk.curves.items()}
     surfaces = []
     with progress.bar("fitting B-spline surfaces", total=len(sk.charts)) as bar:
         for chart in sk.charts:
@@ -80,7 +78,7 @@ def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
         for use, (pcurve, distance) in zip(chart.loop, cs.pcurves(batch)):
             pcurves[(index, use.key, use.offset)] = pcurve
             gap[use.key] = max(gap[use.key], distance)
-    return TemplateFit(curves, errors, surfaces, pcurves, gap)
+    return TemplateFit(curves, surfaces, pcurves, gap)
 
 
 class LatticeBuilder:
@@ -289,8 +287,8 @@ def sample_faces(asm: Assembly, cells: Cell) -> TopoDS_Compound:
     builder = BRep_Builder()
     comp = TopoDS_Compound()
     builder.MakeCompound(comp)
-    for rec in asm.faces:
-        if rec.cell is None or rec.cell in picked:
+    for i, rec in enumerate(asm.faces):
+        if i in asm.kept and (rec.cell is None or rec.cell in picked):
             builder.Add(comp, rec.face)
     return comp
 
@@ -330,10 +328,14 @@ def _make_solids(asm: Assembly, keep: bool, smallest: float) -> None:
         # faces are oriented outward by construction (the checks verify the volume's sign)
         if keep or k == main:
             asm.solids.append(solid)
+            asm.kept.update(members)
             continue
         vol = shape_volume(solid)
+        if vol < 0:
+            raise ValidationError("a shell of the B-rep came out inside-out (negative volume)")
         if vol >= smallest:
             asm.solids.append(solid)
+            asm.kept.update(members)
         else:
             asm.dropped.append(vol)
 

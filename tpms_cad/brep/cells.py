@@ -90,7 +90,7 @@ class Chart:
     box: tuple[int, int, int]
     level: int
     loop: list[Use]
-    normal: np.ndarray  # mean outward normal (unit)
+    normal: np.ndarray  # axis of the narrowest cone of its outward normals (unit): the height direction
     cone_deg: float
     mesh_vertices: np.ndarray  # marching-cubes vertices of the chart (template coords)
     mesh_normals: np.ndarray
@@ -563,7 +563,7 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
     Steps toward the worst-served normal with shrinking weights (Badoiu-Clarkson); it makes
     the height fields flatter than the mean normal does (D at porosity 0.5: 68 -> 55 deg).
     All charts go in one batch (padded with their own first normal) on an evenly strided
-    sample of at most `sample` normals each: the axis needs the spread, not every vertex."""
+    sample of `sample` to 2 `sample` normals each: the axis needs the spread, not every vertex."""
     if not normals:
         return np.zeros((0, 3))
     picked = [n[:: max(1, len(n) // sample)] for n in normals]

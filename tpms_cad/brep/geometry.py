@@ -4,10 +4,11 @@ A level curve is a least-squares cubic through Newton-refined points of F = s in
 its ends pinned to the shared roots; its pole count is the smallest whose in-plane distance to
 the level curve keeps CURVE_SHARE of the tolerance. A chart surface is a height field
 h(u, v) over the chart's frame (origin, e1, e2, w): heights solved by Newton along w inside
-the chart's outline, plus the exact boundary points, fitted by least squares with the smallest
-pole grid whose distance to the level set keeps the surface's share. Because (u, v) is an
-affine function of the 3-D point, an edge's pcurve on a chart (or on a planar cap) is the
-2-D B-spline whose poles are the 3-D poles mapped by that function: exact, no projection.
+the chart's outline, plus the exact boundary points, fitted by least squares with a small
+pole grid whose distance to the level set keeps the surface's share. An edge's pcurve on a
+chart maps the curve's points to their closest surface points and is fitted on the curve's
+own knots (as few poles as the curve; see ChartSurface.pcurves for why not the exact
+along-w map); on a planar cap the poles are mapped into the plane, which is exact.
 """
 
 from __future__ import annotations
@@ -78,8 +79,8 @@ def chart_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 @dataclass
 class ChartSurface:
-    """surface(u, v) = origin + u e1 + v e2 + h(u, v) w: a point's parameters are simply
-    ((p - origin) . e1, (p - origin) . e2), so pcurves map poles."""
+    """surface(u, v) = origin + u e1 + v e2 + h(u, v) w: a point's parameters along w are
+    ((p - origin) . e1, (p - origin) . e2), the start of every closest-point projection."""
 
     height: HeightSpline
     origin: np.ndarray
