@@ -8,14 +8,11 @@
 
 from __future__ import annotations
 
-import math
 import time
-
-import numpy as np
 from dataclasses import dataclass, field
-
 from typing import TYPE_CHECKING
 
+import numpy as np
 from OCP.TopoDS import TopoDS_Shape
 
 from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
@@ -97,8 +94,9 @@ class BrepResult:
 
 def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | None = None,
                progress: Progress | None = None) -> BrepResult:
-    """Fit, assemble and measure (every chart and curve with the fewest poles that keep its share
-    of the tolerance; the shares are cut when that biases the volume fraction)."""
+    """Fit, assemble and measure: every chart and curve with the fewest poles that keep its
+    share of the tolerance, fitted again with smaller shares (up to three fits) when the
+    independent check finds a face beyond DEVIATION_SHARE or a volume-fraction bias."""
     progress = progress or Progress.quiet()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -111,7 +109,7 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         fit = fit_template(sk, share * CURVE_SHARE * spec.tolerance, share * SURFACE_SHARE * spec.tolerance, progress)
         times["fit"] = times.get("fit", 0.0) + time.perf_counter() - t1
         t1 = time.perf_counter()
-        asm, _ = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
+        asm = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
         if not asm.solids:
             raise ValidationError("no solid was built")
         shape = asm.solids[0] if len(asm.solids) == 1 else as_compound(asm.solids)
@@ -120,7 +118,7 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         progress.step("checking validity and deviation")
         check = check_brep(shape,
                            spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size),
-                           sample=sample_faces(asm, spec.cells) if math.prod(spec.cells) > 3 else None)
+                           sample=sample_faces(asm, spec.cells))
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
         fit_error = (check.volume + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
         over = (check.deviation_max or 0.0) / (DEVIATION_SHARE * spec.tolerance)

@@ -23,7 +23,6 @@ import os
 import re
 
 from OCP.APIHeaderSection import APIHeaderSection_MakeHeader
-from OCP.BRep import BRep_Tool
 from OCP.collections import HArray1_TCollection_HAsciiString
 from OCP.IFSelect import IFSelect_ReturnStatus
 from OCP.Interface import Interface_Static
@@ -31,11 +30,11 @@ from OCP.Message import Message, Message_Gravity
 from OCP.STEPControl import STEPControl_AsIs, STEPControl_Controller, STEPControl_Writer
 from OCP.TCollection import TCollection_HAsciiString
 from OCP.TopAbs import TopAbs_EDGE
-from OCP.TopExp import TopExp_Explorer
-from OCP.TopoDS import TopoDS, TopoDS_Shape
+from OCP.TopoDS import TopoDS_Shape
 
 from . import __version__
 from .fileio import atomic_output
+from .verify import max_tolerance
 
 FIXED_TIMESTAMP = "2000-01-01T00:00:00"
 
@@ -65,13 +64,14 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
     if writer.Transfer(occ, STEPControl_AsIs) != IFSelect_ReturnStatus.IFSelect_RetDone:
         raise RuntimeError("the shape could not be translated to STEP")
     model = writer.Model()
+    title = _ascii(name or "tpms-cad lattice")
     for i in range(1, model.NbEntities() + 1):  # the writer numbers products per session ("name 2")
         entity = model.Value(i)
         if type(entity).__name__ == "StepBasic_Product":
-            entity.SetName(TCollection_HAsciiString(_ascii(name or "tpms-cad lattice")))
-            entity.SetId(TCollection_HAsciiString(_ascii(name or "tpms-cad lattice")))
+            entity.SetName(TCollection_HAsciiString(title))
+            entity.SetId(TCollection_HAsciiString(title))
     header = APIHeaderSection_MakeHeader(model)
-    header.SetName(TCollection_HAsciiString(_ascii(name or "tpms-cad lattice")))
+    header.SetName(TCollection_HAsciiString(title))
     header.SetOriginatingSystem(TCollection_HAsciiString(f"tpms-cad {__version__}"))
     if reproducible:
         header.SetTimeStamp(TCollection_HAsciiString(FIXED_TIMESTAMP))
@@ -97,11 +97,7 @@ def _ascii(text: str) -> str:
 def model_uncertainty(shape) -> float:
     """The largest edge tolerance, rounded up to two significant digits (a short number in
     the file that still covers every edge)."""
-    worst = 1e-7
-    exp = TopExp_Explorer(shape, TopAbs_EDGE)
-    while exp.More():
-        worst = max(worst, BRep_Tool.Tolerance_s(TopoDS.Edge(exp.Current())))
-        exp.Next()
+    worst = max(1e-7, max_tolerance(shape, TopAbs_EDGE))
     unit = 10.0 ** (math.floor(math.log10(worst)) - 1)
     return math.ceil(worst / unit * (1 - 1e-12)) * unit
 

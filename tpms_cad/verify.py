@@ -101,7 +101,8 @@ def face_area(face) -> float:
     return props.Mass()
 
 
-def _max_tolerance(shape, kind) -> float:
+def max_tolerance(shape, kind) -> float:
+    """The largest tolerance of the shape's edges (kind TopAbs_EDGE) or vertices."""
     exp = TopExp_Explorer(shape, kind)
     worst = 0.0
     while exp.More():
@@ -210,8 +211,8 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
         free_edges=free_edge_count(shape),
         volume=volume(shape),
         smallest_face_area=float(smallest),
-        max_edge_tolerance=_max_tolerance(shape, TopAbs_EDGE),
-        max_vertex_tolerance=_max_tolerance(shape, TopAbs_VERTEX),
+        max_edge_tolerance=max_tolerance(shape, TopAbs_EDGE),
+        max_vertex_tolerance=max_tolerance(shape, TopAbs_VERTEX),
     )
     if surface is not None and levels:
         clouds = face_sample_points(measured, 0.02 * cell_size, box, tol=1e-6 * cell_size)

@@ -5,8 +5,9 @@ and its cell offset, and used by every face that borders it, so the shell is wat
 construction (no sewing). Curves, surfaces and pcurves are fitted once per template element
 and translated per cell; every edge carries a compact pcurve on each face (closest points,
 on the curve's own knots; on a cap the poles mapped into the plane, exact) and a tolerance
-that covers the measured gap between curve and face. Only the outer boundary of the whole lattice gets caps: one planar face per connected
-region of each outer face (with holes), not one per box.
+that covers the measured gap between curve and face. Only the outer boundary of the whole
+lattice gets caps: one planar face per connected region of each outer face (with holes),
+not one per box.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Edge, TopoDS_Face, TopoDS
 
 from ..errors import ValidationError
 from ..progress import Progress
-from .cells import CellSkeleton, Use, VertexRef, loop_points, loops_of, root_point
+from .cells import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
 from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
 
@@ -91,9 +92,10 @@ class LatticeBuilder:
         self.tol = 1e-7 * self.L
         self._vertices: dict[VertexRef, TopoDS_Vertex] = {}
         self._edges: dict[tuple, TopoDS_Edge] = {}
-        self._pcurves: dict[tuple, object] = {}  # OCC pcurves, shared by translated copies
-        self._curves = {key: occ_curve(c) for key, c in fit.curves.items()}  # template, translated per cell
-        self._surfaces = [occ_surface(cs, np.zeros(3)) for cs in fit.surfaces]
+        # template OCC geometry: curves and surfaces translated per cell, pcurves shared as they are
+        self._curves = {key: occ_curve(c) for key, c in fit.curves.items()}
+        self._surfaces = [occ_surface(cs) for cs in fit.surfaces]
+        self._pcurves = {key: occ_pcurve(p) for key, p in fit.pcurves.items()}
         self._loops = [oriented(sk, chart.loop, cs.w) for chart, cs in zip(sk.charts, fit.surfaces)]
         self.bb = BRep_Builder()
 
@@ -153,11 +155,7 @@ class LatticeBuilder:
         self.bb.Add(face, wire)
         for use in loop:
             edge, _ = self._edge(use, cell)
-            key = ("chart", index, use.key, use.offset)
-            pcurve = self._pcurves.get(key)
-            if pcurve is None:
-                pcurve = self._pcurves[key] = occ_pcurve(self.fit.pcurves[(index, use.key, use.offset)])
-            self.bb.UpdateEdge(edge, pcurve, face, self.edge_tolerance(use))
+            self.bb.UpdateEdge(edge, self._pcurves[(index, use.key, use.offset)], face, self.edge_tolerance(use))
         return FaceRecord(face, keys, cell)
 
     def cap_face(self, outer: list[Use], holes: list[list[Use]], axis: int, side: int,
@@ -210,7 +208,7 @@ def outer_face_regions(sk: CellSkeleton, cells: Cell, axis: int, side: int) -> l
 
     The template's per-box cap loops are laid out over the face; straight pieces used twice
     lie on box edges inside the face and drop out, which merges the boxes' regions."""
-    b, c = [a for a in range(3) if a != axis]
+    b, c = other_axes(axis)
     count: dict[tuple, int] = {}
     pieces: list[tuple[Use, VertexRef, VertexRef]] = []
     for cb in range(cells[b]):
@@ -240,7 +238,7 @@ def outer_face_regions(sk: CellSkeleton, cells: Cell, axis: int, side: int) -> l
 def _nest(sk: CellSkeleton, loops: list[list[Use]], axis: int) -> list[tuple[list[Use], list[list[Use]]]]:
     """Group planar loops into faces: a loop inside an even number of others is an outer
     boundary, and holds the loops one level deeper that lie inside it."""
-    b, c = [a for a in range(3) if a != axis]
+    b, c = other_axes(axis)
     polys = [loop_points(sk, lp)[:, [b, c]] for lp in loops]
     paths = [Path(p) for p in polys]
     inside = [[j for j in range(len(loops)) if j != i and paths[j].contains_point(polys[i][0])]
@@ -256,7 +254,7 @@ def _nest(sk: CellSkeleton, loops: list[list[Use]], axis: int) -> list[tuple[lis
 
 
 def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell, keep_fragments: bool = False,
-                     fragment_fraction: float = 1e-2, progress: Progress | None = None) -> tuple[Assembly, LatticeBuilder]:
+                     fragment_fraction: float = 1e-2, progress: Progress | None = None) -> Assembly:
     """Faces for every cell's charts plus caps on the outer boundary, grouped into solids."""
     progress = progress or Progress.quiet()
     builder = LatticeBuilder(sk, fit)
@@ -274,7 +272,7 @@ def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell, keep_fragm
             for outer, holes in outer_face_regions(sk, cells, axis, side):
                 asm.faces.append(builder.cap_face(outer, holes, axis, side, tuple(nodes)))
     _make_solids(asm, keep_fragments, fragment_fraction * sk.spec.volume_fraction * sk.spec.box_volume)
-    return asm, builder
+    return asm
 
 
 def sample_faces(asm: Assembly, cells: Cell) -> TopoDS_Compound:

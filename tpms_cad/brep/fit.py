@@ -50,10 +50,6 @@ class SplineCurve:
     knots: np.ndarray
     poles: np.ndarray
 
-    @property
-    def bounds(self) -> tuple[float, float]:
-        return float(self.knots[0]), float(self.knots[-1])
-
     def __call__(self, t: np.ndarray) -> np.ndarray:
         t = np.clip(t, self.knots[0], self.knots[-1])
         return BSpline(self.knots, self.poles, DEGREE)(t)
@@ -65,11 +61,13 @@ class SplineCurve:
         return np.concatenate(parts + [values[-1:]])
 
 
-def fit_curve(points: np.ndarray, params: np.ndarray, poles: int, knots: np.ndarray | None = None) -> SplineCurve:
+def fit_curve(points: np.ndarray, params: np.ndarray, poles: int | None = None,
+              knots: np.ndarray | None = None) -> SplineCurve:
     """Least-squares cubic through points at params, with the first and last pole (and so the
     curve's ends) exactly at the first and last point: shared vertices stay exact.
-    knots: a given full knot vector (then poles is taken from it)."""
+    Either `poles` (uniform clamped knots) or a full knot vector `knots`."""
     if knots is None:
+        assert poles is not None
         poles = max(DEGREE + 1, min(poles, len(points)))
         knots = clamped_knots(float(params[0]), float(params[-1]), poles)
     poles = len(knots) - DEGREE - 1

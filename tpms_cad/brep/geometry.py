@@ -97,11 +97,8 @@ class ChartSurface:
         d = points - self.origin
         return np.stack([d @ self.e1, d @ self.e2], axis=1)
 
-    def heights(self, points: np.ndarray) -> np.ndarray:
-        return (points - self.origin) @ self.w
-
     def points(self, uv: np.ndarray) -> np.ndarray:
-        return self.origin + uv[:, :1] * self.e1 + uv[:, 1:] * self.e2 + self.height(uv)[:, None] * self.w
+        return self.points_from(uv, self.height(uv))
 
     def project(self, points: np.ndarray, iterations: int = 10) -> np.ndarray:
         """(u, v) of the closest surface points (Gauss-Newton from the points' own (u, v))."""
@@ -138,7 +135,7 @@ class ChartSurface:
         checks = [c.samples(64) for c, _ in curves]  # the gap peaks between fitted samples
         pts = np.concatenate([c(t) + shift for (c, shift), t in zip(curves, params)])
         uv = np.split(self.project(pts), np.cumsum([len(t) for t in params])[:-1])
-        fitted = [fit_curve(u, t, 0, knots=c.knots) for u, t, (c, _) in zip(uv, params, curves)]
+        fitted = [fit_curve(u, t, knots=c.knots) for u, t, (c, _) in zip(uv, params, curves)]
         targets = [c(t) + shift for (c, shift), t in zip(curves, checks)]
         on = self.points(np.concatenate([f(t) for f, t in zip(fitted, checks)]))
         gaps = np.linalg.norm(on - np.concatenate(targets), axis=1)
@@ -256,10 +253,9 @@ def _knots(knots: np.ndarray) -> tuple[Array1_double, Array1_int]:
     return k, m
 
 
-def occ_curve(curve: SplineCurve, shift: np.ndarray | None = None) -> Geom_BSplineCurve:
-    poles = curve.poles if shift is None else curve.poles + shift
-    arr = Array1_gp_Pnt(1, len(poles))
-    for i, p in enumerate(poles):
+def occ_curve(curve: SplineCurve) -> Geom_BSplineCurve:
+    arr = Array1_gp_Pnt(1, len(curve.poles))
+    for i, p in enumerate(curve.poles):
         arr.SetValue(i + 1, gp_Pnt(float(p[0]), float(p[1]), float(p[2])))
     k, m = _knots(curve.knots)
     return Geom_BSplineCurve(arr, k, m, DEGREE)
@@ -273,16 +269,15 @@ def occ_pcurve(curve: SplineCurve) -> Geom2d_BSplineCurve:
     return Geom2d_BSplineCurve(arr, k, m, DEGREE)
 
 
-def occ_surface(cs: ChartSurface, shift: np.ndarray | None = None) -> Geom_BSplineSurface:
+def occ_surface(cs: ChartSurface) -> Geom_BSplineSurface:
     """The height field as a 3-D B-spline surface whose (u, v) are the frame's (u, v)."""
     hs = cs.height
     gu, gv = greville(hs.uknots), greville(hs.vknots)
     nu, nv = hs.coef.shape
     arr = Array2_gp_Pnt(1, nu, 1, nv)
-    base = cs.origin if shift is None else cs.origin + shift
     for i in range(nu):
         for j in range(nv):
-            p = base + gu[i] * cs.e1 + gv[j] * cs.e2 + hs.coef[i, j] * cs.w
+            p = cs.origin + gu[i] * cs.e1 + gv[j] * cs.e2 + hs.coef[i, j] * cs.w
             arr.SetValue(i + 1, j + 1, gp_Pnt(float(p[0]), float(p[1]), float(p[2])))
     uk, um = _knots(hs.uknots)
     vk, vm = _knots(hs.vknots)

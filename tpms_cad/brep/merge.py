@@ -15,7 +15,9 @@ import numpy as np
 
 from .cells import CellSkeleton, Chart, Use, VertexRef, cone_axes
 
-MERGE_CONE_DEG = 65.0  # height fields up to here fit with few poles and project one-to-one
+# Unions up to this cone fit with few poles. The cone is the only guard of a one-to-one
+# projection along the new axis (no outline test); a fold would show in the deviation check.
+MERGE_CONE_DEG = 65.0
 
 
 def _vertices(sk: CellSkeleton, loop: list[Use]) -> set[VertexRef]:
