@@ -1,4 +1,4 @@
-"""The seed's grid through the whole FEA hand-off: B-rep, STEP, gmsh tetrahedra, quality.
+"""The chapter's grid through the whole FEA hand-off: B-rep, STEP, gmsh tetrahedra, quality.
 
     python scripts/mesh_grid.py                   # D G I-WP P x porosity 0.5..0.9 x 2x2x2, 2 jobs
     python scripts/mesh_grid.py --cells 1 --jobs 1
@@ -85,7 +85,7 @@ def main() -> None:
     ok = [r for r in rows if "error" not in r]
     worst = min((r["sicn_min"] for r in ok), default=float("nan"))
     lines = [
-        "# Volume meshes of the seed's grid (gmsh)",
+        "# Volume meshes of the grid of *Mathematical Modeling and Design of TPMS Porous Structures* (gmsh)",
         "",
         f"Made by `python scripts/mesh_grid.py {' '.join(sys.argv[1:])}`".rstrip() + f" on "
         f"{datetime.now(timezone.utc):%Y-%m-%d}, tpms-cad {__version__}, gmsh (Python wheel), "

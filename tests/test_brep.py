@@ -1,6 +1,6 @@
 """B-rep solids: valid, closed, the right volume, on the level sets, re-readable, reproducible.
 
-The default run covers the seed's grid as unit cells (P, G, D, I-WP x porosity 0.5 / 0.7 /
+The default run covers the chapter's grid as unit cells (P, G, D, I-WP x porosity 0.5 / 0.7 /
 0.9) and 2x2x2 lattices of every type (G 0.7, P 0.5, D 0.9, I-WP 0.9 as 2x2x1). The other
 2x2x2 cases are marked slow (`pytest -m slow`, ~5 min); scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
 at porosity 0.5-0.9 and tet-meshes it (docs/meshing.md).
@@ -55,7 +55,7 @@ def test_brep_fast(name, porosity, cells, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name,porosity,cells", SLOW)
-def test_brep_seed_grid(name, porosity, cells, tmp_path):
+def test_brep_chapter_grid(name, porosity, cells, tmp_path):
     _check_case(name, porosity, cells, tmp_path)
 
 

@@ -86,7 +86,7 @@ def test_calibrate_writes_table_fit_and_plot(tmp_path):
     data = json.loads(r.stdout)[0]
     assert data["type"] == "primitive" and data["fit_max_error"] < 1e-3
     table = dict((row["volume_fraction"], row["level"]) for row in data["table"])
-    assert table[0.5] == pytest.approx(0.8731, abs=2e-3)  # the seed: 0.873
+    assert table[0.5] == pytest.approx(0.8731, abs=2e-3)  # the chapter: 0.873
     assert table[0.6] is None  # beyond the connected range of the P sheet (VF < 0.5735)
     rows = csv_path.read_text().splitlines()
     assert rows[0] == "volume_fraction,c_primitive" and len(rows) == 10

@@ -1,7 +1,7 @@
 """gmsh volume meshes: our STEP files mesh with good tetrahedra, and the .inp / .msh / .vtu
 files read back with an independent reader (meshio) with the right elements and node sets.
 
-The full seed grid (D, G, I-WP, P x 0.5..0.9 x 2x2x2) runs in scripts/mesh_grid.py, table in
+The chapter's full grid (D, G, I-WP, P x 0.5..0.9 x 2x2x2) runs in scripts/mesh_grid.py, table in
 docs/meshing.md; here a subset of types and porosities as unit cells plus one 2x2x2 lattice.
 """
 

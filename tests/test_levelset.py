@@ -10,7 +10,7 @@ from tpms_cad.levelset import NETWORKS, solve_level, volume_fraction, volume_fra
 from tpms_cad.spec import level_range, make_spec, porosity_range
 from tpms_cad.surfaces import BUILTIN_SURFACES, TWO_PI, get_surface
 
-# The seed's Table 3.2: level constant per volume fraction (sheet network, -c <= F <= c).
+# The chapter's Table 3.2: level constant per volume fraction (sheet network, -c <= F <= c).
 TABLE_3_2 = {
     "iwp": [1.85, 1.5, 1.15, 0.8, 0.45],
     "diamond": [0.43, 0.35, 0.27, 0.19, 0.1],
@@ -18,7 +18,7 @@ TABLE_3_2 = {
     "gyroid": [0.7664, 0.6172, 0.468, 0.3188, 0.1696],
 }
 TABLE_FRACTIONS = [0.5, 0.4, 0.3, 0.2, 0.1]
-# Two entries of the seed's table are further off than 0.02: P at 20 % (c = 0.4 gives 0.2285;
+# Two entries of the chapter's table are further off than 0.02: P at 20 % (c = 0.4 gives 0.2285;
 # the P column's spacing suggests 0.35) and D at 20 % (0.2203). Everything else is inside 0.02.
 SEED_OUTLIERS = {("primitive", 0.2): 0.03, ("diamond", 0.2): 0.021}
 

@@ -1,4 +1,4 @@
-"""The level-constant table (the seed's Table 3.2), a polynomial fit c(VF) and Fig. 3.9's plot."""
+"""The level-constant table (the chapter's Table 3.2), a polynomial fit c(VF) and Fig. 3.9's plot."""
 
 from __future__ import annotations
 
@@ -86,7 +86,7 @@ def table_text(calibrations: list[Calibration]) -> str:
 
 
 def plot_curves(calibrations: list[Calibration], path: str) -> None:
-    """PNG of volume fraction against c for each surface (the seed's Fig. 3.9)."""
+    """PNG of volume fraction against c for each surface (the chapter's Fig. 3.9)."""
     import matplotlib
 
     matplotlib.use("Agg")

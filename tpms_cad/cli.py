@@ -431,12 +431,12 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
     p = sub.add_parser("stl", help="capped, watertight STL for printing (marching cubes)",
-                       description="Capped, watertight STL of a TPMS cell or lattice (the seed's 3.4.5 path).")
+                       description="Capped, watertight STL of a TPMS cell or lattice (the chapter's 3.4.5 path).")
     _add_spec_arguments(p)
     p.add_argument("--resolution", type=int, default=48, help="samples per cell edge (8..400, default 48)")
     p.add_argument("--ascii", action="store_true", help="ASCII STL (default binary)")
     p.add_argument("--optimize", action="store_true",
-                   help="repair and isotropic remeshing with pymeshlab (seed 3.6); reports triangle quality")
+                   help="repair and isotropic remeshing with pymeshlab (the chapter's section 3.6); reports triangle quality")
     p.add_argument("--keep-fragments", action="store_true", help="keep tiny pieces cut off at the cell corners")
     p.add_argument("--force", action="store_true", help="write even if the mesh fails its checks (flagged)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -502,14 +502,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="morphology: porosity, surface area, walls, pores, curvature, verdict",
                        description="Porosity, solid volume, surface area and S/V, wall thickness, pore size "
                        "(largest inscribed sphere and mean along the void's medial axis), interconnectivity, "
-                       "mean and Gaussian curvature, and a verdict against the seed's bone-ingrowth window "
+                       "mean and Gaussian curvature, and a verdict against the chapter's bone-ingrowth window "
                        "(pores 100-700 um, porosity > 50 %%) for the cell size.")
     _add_spec_arguments(p)
     p.add_argument("--json", action="store_true", help="print as JSON")
     _add_common(p)
     p.set_defaults(func=_cmd_report)
 
-    p = sub.add_parser("study", help="the seed's parametric study: types x porosities -> STEP, table, plots",
+    p = sub.add_parser("study", help="the chapter's parametric study: types x porosities -> STEP, table, plots",
                        description="Every type at every porosity: STEP (and STL with --stl), a preview, the "
                        "morphology; one CSV and Markdown table, PNG plots of each property against porosity and a "
                        "montage of the cells. Cases run in parallel; a failed case is reported and the rest go on; "
@@ -527,7 +527,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_study)
 
     p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
-                       description="The seed's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "
+                       description="The chapter's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "
                        "with its max error, a CSV and a PNG plot of VF against c (Fig. 3.9).")
     p.add_argument("--type", "-t", nargs="+", help="types (default: iwp diamond primitive gyroid)")
     p.add_argument("--network", default="sheet", choices=["sheet", "solid"])

@@ -1,4 +1,4 @@
-"""Where a network stays one connected piece with open pores (the seed's Fig. 3.10).
+"""Where a network stays one connected piece with open pores (the chapter's Fig. 3.10).
 
 The topology of {F <= c} and {F > c} changes only where c passes a critical value of F
 (Morse theory), so the valid level range is bounded by critical values. They are found

@@ -2,7 +2,7 @@
 
 gmsh reads the STEP with its own OpenCASCADE import (what a user's FEA pre-processor would
 do with the file), meshes it, and reports element quality. The top and bottom caps of the
-lattice box become physical groups "top" and "bottom" (the seed's compression plates, 3.9),
+lattice box become physical groups "top" and "bottom" (the chapter's compression plates, 3.9),
 the solid(s) the group "lattice". Abaqus .inp gets the tetrahedra only (C3D4 / C3D10), an
 ELSET lattice and NSETs top, bottom, lattice; .msh keeps everything; .vtu (via meshio) carries the
 per-element SICN and gamma for a look in ParaView.

@@ -1,8 +1,8 @@
-"""Capped, watertight triangle meshes of a lattice (the seed's 3.4.5 / 3.5.2 path).
+"""Capped, watertight triangle meshes of a lattice (the chapter's 3.4.5 / 3.5.2 path).
 
 One implicit function phi describes the solid (phi < 0 inside); one layer of "outside"
 samples around the box makes marching cubes close the surface on the box faces by itself
-(the seed's ISOCAPS step), and snapping those cap vertices onto the box planes makes the
+(the chapter's ISOCAPS step), and snapping those cap vertices onto the box planes makes the
 caps exactly flat. The result is closed by construction, not by repair.
 """
 
@@ -114,7 +114,7 @@ def project_to_levels(spec: LatticeSpec, verts: np.ndarray, h: float, iterations
 
 
 def _drop_fragments(mesh: trimesh.Trimesh, keep: bool, fraction: float) -> MeshResult:
-    """Keep the main body; report the corner pieces a periodic cut leaves (seed 3.6).
+    """Keep the main body; report the corner pieces a periodic cut leaves (the chapter's section 3.6).
 
     Pieces of zero volume (flat leftovers of cap vertices snapped onto a box plane) are not
     geometry at all and always go.

@@ -1,4 +1,4 @@
-"""The seed's 3.6 clean-up: repair and isotropic remeshing (pymeshlab), with triangle quality.
+"""The chapter's 3.6 clean-up: repair and isotropic remeshing (pymeshlab), with triangle quality.
 
 Marching cubes leaves slivers (angles near 0 degrees) that tet meshers and FEA dislike;
 isotropic remeshing makes near-equilateral triangles while keeping the sharp cap edges

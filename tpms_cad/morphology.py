@@ -1,4 +1,4 @@
-"""Morphology of a TPMS cell, the numbers the seed compares before FEA (3.2, 3.8-3.10).
+"""Morphology of a TPMS cell, the numbers the chapter compares before FEA (3.2, 3.8-3.10).
 
 Everything is computed from F itself, per periodic cell, not from a mesh:
 
@@ -31,7 +31,7 @@ from .spec import LatticeSpec
 from .surfaces import TWO_PI, Surface
 from .verify import level_set_distance
 
-BIOMEDICAL_PORE_UM = (100.0, 700.0)  # the seed's window for bone ingrowth
+BIOMEDICAL_PORE_UM = (100.0, 700.0)  # the chapter's window for bone ingrowth
 BIOMEDICAL_MIN_POROSITY = 0.5
 MAX_VOXELS = 96  # finest voxel grid for pores (thin sheets ask for more; the dilated masks keep walls closed)
 

@@ -1,4 +1,4 @@
-"""The seed's parametric study in one command: types x porosities -> STEP, table, plots.
+"""The chapter's parametric study in one command: types x porosities -> STEP, table, plots.
 
 Each case is independent and runs in its own process (gmsh/OCC state is per process). A
 case's outputs are complete when its JSON record exists: it is written last, atomically,

@@ -1,10 +1,10 @@
-"""The TPMS level-set functions of the seed's Table 3.1, with exact derivatives.
+"""The TPMS level-set functions of the chapter's Table 3.1, with exact derivatives.
 
 Every surface is a function F of the phases X = 2*pi*x/L, Y = 2*pi*y/L, Z = 2*pi*z/L,
 2*pi-periodic in each. Built-in types and user equations go through the same path:
 a sympy expression, differentiated exactly, lambdified to vectorised numpy.
 
-I-WP uses the Table 3.1 form 2(cXcY+cYcZ+cZcX) - (c2X+c2Y+c2Z). The seed's Eq. 3.5 writes
+I-WP uses the Table 3.1 form 2(cXcY+cYcZ+cZcX) - (c2X+c2Y+c2Z). The chapter's Eq. 3.5 writes
 cos^2 where Table 3.1 has cos 2X; that form differs by a constant shift and puts level 0 at
 the function's maximum, so only the Table 3.1 form matches the level constants of Table 3.2.
 """
