@@ -95,3 +95,36 @@ def test_custom_equation_equals_builtin():
 def test_malformed_equations_are_refused(text, message):
     with pytest.raises(InputError, match=message):
         get_surface(equation=text)
+
+
+@pytest.mark.parametrize("name", SURFACE_NAMES)
+def test_generated_code_matches_sympy(name):
+    """surface_code.py (what built-in types run on) against sympy's own derivatives."""
+    from tpms_cad.surface_code import FUNCTIONS
+    from tpms_cad.surfaces import lambdified
+
+    expression = get_surface(name).expression
+    for kind in ("value", "gradient", "dz", "hessian"):
+        assert (expression, kind) in FUNCTIONS, "run scripts/make_surface_code.py"
+        fast = _as_array(FUNCTIONS[(expression, kind)](*PTS.T))
+        exact = _as_array(lambdified(expression, kind, generated=False)(*PTS.T))
+        assert fast.shape == exact.shape
+        assert np.max(np.abs(fast - exact)) < 1e-12
+
+
+def _as_array(out) -> np.ndarray:
+    """A lambdified result (nested lists that may hold scalar zeros) as one float array."""
+    if isinstance(out, list):
+        return np.stack([_as_array(o) for o in out])
+    return np.broadcast_to(np.asarray(out, dtype=float), PTS[:, 0].shape)
+
+
+def test_builtin_types_run_without_sympy():
+    """sympy costs ~0.35 s of start-up; a built-in spec must not import it."""
+    import subprocess
+    import sys
+
+    code = ("import sys, tpms_cad.cli, tpms_cad.api; from tpms_cad.spec import make_spec; "
+            "make_spec('diamond', porosity=0.7); print('sympy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

@@ -16,10 +16,8 @@ from functools import cached_property
 from typing import Callable
 
 import numpy as np
-import sympy as sp
 
 from .errors import InputError
-from .expression import PHASE_SYMBOLS, parse_equation
 
 TWO_PI = 2.0 * np.pi
 
@@ -38,6 +36,33 @@ _BUILTIN = [
 ]
 
 
+def lambdified(expression: str, kind: str, generated: bool = True) -> Callable:
+    """F ("value"), its gradient, dF/dZ ("dz") or Hessian as a vectorised numpy function of
+    (X, Y, Z). Built-in expressions come from surface_code.py (generated from these same
+    expressions), others from sympy: sympy costs ~0.35 s to import, so only custom
+    equations pay for it."""
+    from .surface_code import FUNCTIONS
+
+    if generated and (expression, kind) in FUNCTIONS:
+        return FUNCTIONS[(expression, kind)]
+    import sympy as sp
+
+    from .expression import PHASE_SYMBOLS, parse_equation
+
+    F = parse_equation(expression)
+    if kind == "value":
+        out = F
+    elif kind == "gradient":
+        out = [sp.diff(F, s) for s in PHASE_SYMBOLS]
+    elif kind == "dz":
+        out = sp.diff(F, PHASE_SYMBOLS[2])
+    elif kind == "hessian":
+        out = [[sp.diff(F, a, b) for b in PHASE_SYMBOLS] for a in PHASE_SYMBOLS]
+    else:
+        raise ValueError(f"unknown kind {kind!r}")
+    return sp.lambdify(PHASE_SYMBOLS, out, "numpy", cse=True)
+
+
 @dataclass(frozen=True, eq=False)
 class Surface:
     """A periodic level-set function F(X, Y, Z) and its exact derivatives (in phase units)."""
@@ -48,26 +73,20 @@ class Surface:
     aliases: tuple[str, ...] = field(default=())
 
     @cached_property
-    def _sympy(self) -> sp.Expr:
-        return parse_equation(self.expression)
-
-    @cached_property
     def _value_fn(self) -> Callable:
-        return sp.lambdify(PHASE_SYMBOLS, self._sympy, "numpy", cse=True)
+        return lambdified(self.expression, "value")
 
     @cached_property
     def _gradient_fn(self) -> Callable:
-        grad = [sp.diff(self._sympy, s) for s in PHASE_SYMBOLS]
-        return sp.lambdify(PHASE_SYMBOLS, grad, "numpy", cse=True)
+        return lambdified(self.expression, "gradient")
 
     @cached_property
     def _dz_fn(self) -> Callable:
-        return sp.lambdify(PHASE_SYMBOLS, sp.diff(self._sympy, PHASE_SYMBOLS[2]), "numpy", cse=True)
+        return lambdified(self.expression, "dz")
 
     @cached_property
     def _hessian_fn(self) -> Callable:
-        hess = [[sp.diff(self._sympy, a, b) for b in PHASE_SYMBOLS] for a in PHASE_SYMBOLS]
-        return sp.lambdify(PHASE_SYMBOLS, hess, "numpy", cse=True)
+        return lambdified(self.expression, "hessian")
 
     def __hash__(self) -> int:
         return hash(self.expression)
@@ -150,7 +169,7 @@ def get_surface(type_name: str | None = None, equation: str | None = None) -> Su
 def custom_surface(equation: str) -> Surface:
     """A user surface; refused unless it is 2*pi-periodic in X, Y and Z and finite."""
     surf = Surface(name="custom", label="custom", expression=equation.strip())
-    surf._sympy  # parse now so syntax errors surface before any work
+    surf._value_fn  # parse now so syntax errors surface before any work
     rng = np.random.default_rng(0)
     pts = rng.uniform(0.0, TWO_PI, size=(64, 3))
     base = surf.value(pts[:, 0], pts[:, 1], pts[:, 2])
