@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from matplotlib.path import Path
+from skimage.measure import points_in_poly
 from OCP.BRep import BRep_Builder
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeVertex
 from OCP.BRepGProp import BRepGProp
@@ -30,6 +30,7 @@ from ..progress import Progress
 from .cells import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
 from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
+from .pool import ordered_map
 
 Cell = tuple[int, int, int]
 EDGE_TOLERANCE_MARGIN = 1.25  # edge tolerance = margin x the largest gap measured along it
@@ -62,23 +63,30 @@ class TemplateFit:
 
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
                  progress: Progress | None = None) -> TemplateFit:
-    """Curves, chart surfaces and the pcurves of the curves on the charts."""
+    """Curves, chart surfaces and the pcurves of the curves on the charts (charts on every
+    core: see pool.py)."""
     progress = progress or Progress.quiet()
     curves = {key: fit_level_curve(sk, curve, curve_target)[0] for key, curve in sk.curves.items()}
+    L = sk.spec.cell_size
+
+    def fit_one(index: int) -> tuple[ChartSurface, list[tuple[SplineCurve, float]]]:
+        chart = sk.charts[index]
+        cs = fit_chart(sk, chart, surface_target)
+        batch = [(curves[use.key], np.array(use.offset, dtype=float) * L) for use in chart.loop]
+        found = cs.pcurves(batch)
+        cs.height.__dict__.pop("_spline", None)  # a cached evaluator: rebuilt on use, not shipped
+        return cs, found
+
     surfaces = []
-    with progress.bar("fitting B-spline surfaces", total=len(sk.charts)) as bar:
-        for chart in sk.charts:
-            surfaces.append(fit_chart(sk, chart, surface_target))
-            bar.update()
     pcurves: dict[tuple, SplineCurve] = {}
     gap: dict[tuple, float] = {key: 0.0 for key in curves}
-    L = sk.spec.cell_size
-    for index, chart in enumerate(sk.charts):
-        cs = surfaces[index]
-        batch = [(curves[use.key], np.array(use.offset, dtype=float) * L) for use in chart.loop]
-        for use, (pcurve, distance) in zip(chart.loop, cs.pcurves(batch)):
-            pcurves[(index, use.key, use.offset)] = pcurve
-            gap[use.key] = max(gap[use.key], distance)
+    with progress.bar("fitting B-spline surfaces", total=len(sk.charts)) as bar:
+        for index, (cs, found) in enumerate(ordered_map(fit_one, len(sk.charts))):
+            surfaces.append(cs)
+            for use, (pcurve, distance) in zip(sk.charts[index].loop, found):
+                pcurves[(index, use.key, use.offset)] = pcurve
+                gap[use.key] = max(gap[use.key], distance)
+            bar.update()
     return TemplateFit(curves, surfaces, pcurves, gap)
 
 
@@ -240,8 +248,7 @@ def _nest(sk: CellSkeleton, loops: list[list[Use]], axis: int) -> list[tuple[lis
     boundary, and holds the loops one level deeper that lie inside it."""
     b, c = other_axes(axis)
     polys = [loop_points(sk, lp)[:, [b, c]] for lp in loops]
-    paths = [Path(p) for p in polys]
-    inside = [[j for j in range(len(loops)) if j != i and paths[j].contains_point(polys[i][0])]
+    inside = [[j for j in range(len(loops)) if j != i and points_in_poly(polys[i][:1], polys[j])[0]]
               for i in range(len(loops))]
     depth = [len(x) for x in inside]
     faces = []

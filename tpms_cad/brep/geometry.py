@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from matplotlib.path import Path
+from skimage.measure import points_in_poly
 from OCP.collections import Array1_double, Array1_gp_Pnt, Array1_gp_Pnt2d, Array1_int, Array2_gp_Pnt
 from OCP.Geom import Geom_BSplineCurve, Geom_BSplineSurface
 from OCP.Geom2d import Geom2d_BSplineCurve
@@ -170,7 +170,7 @@ def _chart_data(sk: CellSkeleton, chart: Chart, origin, e1, e2, w, grid: int) ->
     us = np.linspace(lo[0], hi[0], grid + 2)[1:-1]
     vs = np.linspace(lo[1], hi[1], grid + 2)[1:-1]
     G = np.stack(np.meshgrid(us, vs, indexing="ij"), axis=-1).reshape(-1, 2)
-    G = G[Path(b_uv).contains_points(G)]
+    G = G[points_in_poly(G, b_uv)]
     if len(G):
         _, near = cKDTree(m_uv).query(G)
         base = origin + G @ frame.T
@@ -185,7 +185,9 @@ def _chart_data(sk: CellSkeleton, chart: Chart, origin, e1, e2, w, grid: int) ->
 
 def _newton_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndarray, t0: np.ndarray,
                     reach: float, iterations: int = 12) -> tuple[np.ndarray, np.ndarray]:
-    """Newton along w from t0, allowed to move at most `reach`; returns heights and success."""
+    """Newton along w from t0, allowed to move at most `reach`; returns heights and success.
+    Stops once every step is below 1e-14 L (quadratic convergence: 3-5 steps from the
+    marching-cubes heights, instead of all `iterations`)."""
     surf, L = sk.spec.surface, sk.spec.cell_size
     t = t0.copy()
     for _ in range(iterations):
@@ -194,6 +196,8 @@ def _newton_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndar
         fw = surf.field_gradient(p, L) @ w
         step = np.divide(f, fw, out=np.zeros_like(f), where=np.abs(fw) > 1e-12)
         t = np.clip(t - np.clip(step, -0.5 * reach, 0.5 * reach), t0 - reach, t0 + reach)
+        if not len(step) or np.max(np.abs(step)) < 1e-14 * L:
+            break
     p = base + t[..., None] * w
     g = np.linalg.norm(surf.field_gradient(p, L), axis=-1)
     ok = np.abs(surf.field(p, L) - level) <= 1e-10 * np.maximum(g, 1e-300) * L
