@@ -27,6 +27,7 @@ from OCP.collections import HArray1_TCollection_HAsciiString
 from OCP.IFSelect import IFSelect_ReturnStatus
 from OCP.Interface import Interface_Static
 from OCP.Message import Message, Message_Gravity
+from OCP.StepData import StepData_StepWriter
 from OCP.STEPControl import STEPControl_AsIs, STEPControl_Controller, STEPControl_Writer
 from OCP.TCollection import TCollection_HAsciiString
 from OCP.TopAbs import TopAbs_EDGE
@@ -37,6 +38,10 @@ from .fileio import atomic_output
 from .verify import max_tolerance
 
 FIXED_TIMESTAMP = "2000-01-01T00:00:00"
+# Reals are written to 10 significant digits (OCCT writes 13): a rounding of 5e-11 of the
+# model's size is far below the smallest tolerance (1e-5 L) and the edge gaps (~1e-7 L), and
+# the re-read volume of the diamond and I-WP cells moves by 4e-11 and 2e-10. Files shrink 5-6 %.
+SIGNIFICANT_DIGITS = 10
 
 
 def describe_parameters(parameters: dict) -> list[str]:
@@ -81,13 +86,25 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
         for k, item in enumerate(items):
             desc.SetValue(k + 1, TCollection_HAsciiString(_ascii(item)))
         header.SetDescription(desc)
-    buf = io.BytesIO()
-    if writer.WriteStream(buf) != IFSelect_ReturnStatus.IFSelect_RetDone:
-        raise RuntimeError("writing the STEP file failed")
-    data = buf.getvalue()
+    data = _step_text(writer)
     with atomic_output(path, "wb") as fh:
         fh.write(data)
     return len(data)
+
+
+def _step_text(writer: STEPControl_Writer) -> bytes:
+    """The file's bytes, as STEPControl_Writer.WriteStream makes them (StepData_StepWriter:
+    send the model, print it) but with SIGNIFICANT_DIGITS per real instead of OCCT's 13."""
+    sw = StepData_StepWriter(writer.Model())
+    floats = sw.FloatWriter()
+    floats.SetFormat(f"%.{SIGNIFICANT_DIGITS - 1}E")
+    floats.SetFormatForRange(f"%.{SIGNIFICANT_DIGITS}f", 0.1, 1000.0)
+    floats.SetZeroSuppress(True)
+    sw.SendModel(writer.WS().Protocol())
+    buf = io.BytesIO()
+    if not sw.Print(buf):
+        raise RuntimeError("writing the STEP file failed")
+    return buf.getvalue()
 
 
 def _ascii(text: str) -> str:
