@@ -125,14 +125,26 @@ def test_step_uncertainty_covers_every_edge(tmp_path):
     assert result.check.max_edge_tolerance <= value <= 2 * result.check.max_edge_tolerance
 
 
-def test_same_inputs_give_byte_identical_step(tmp_path):
+def test_same_inputs_give_byte_identical_step(tmp_path, monkeypatch):
+    """Also with the chart fits on one process and on two (pool.py): the split must not matter."""
     spec = make_spec("gyroid", porosity=0.8)
     paths = []
-    for k in range(2):
+    for k, workers in enumerate(("1", "2")):
+        monkeypatch.setenv("TPMS_CAD_WORKERS", workers)
         p = tmp_path / f"{k}.step"
         export_step(build_brep(spec).shape, p, spec.describe())
         paths.append(p)
     assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+def test_chart_fits_fork_only_when_it_pays(monkeypatch):
+    from tpms_cad.brep.pool import MIN_ITEMS_PER_WORKER, worker_count
+
+    monkeypatch.setenv("TPMS_CAD_WORKERS", "4")
+    assert worker_count(4 * MIN_ITEMS_PER_WORKER) == 4
+    assert worker_count(MIN_ITEMS_PER_WORKER - 1) == 1
+    monkeypatch.setenv("TPMS_CAD_WORKERS", "1")
+    assert worker_count(1000) == 1
 
 
 def test_gyroid_fragments_are_dropped_and_reported_or_kept():

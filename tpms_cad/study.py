@@ -94,6 +94,11 @@ def _done(case: Case, out: Path) -> dict | None:
     return record
 
 
+def _one_process_per_case() -> None:
+    """Study workers already fill the cores with cases: no chart-fit pools inside them."""
+    os.environ["TPMS_CAD_WORKERS"] = "1"
+
+
 def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
               progress: Progress | None = None, command: str | None = None) -> list[dict]:
     """Run (or resume) every case; write study.csv, study.md, plots and a montage. Returns the rows.
@@ -113,7 +118,7 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
             todo.append(case)
     with progress.bar(f"study ({len(records)} done before)", total=len(todo)) as bar:
         if jobs > 1 and len(todo) > 1:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
+            with ProcessPoolExecutor(max_workers=jobs, initializer=_one_process_per_case) as pool:
                 futures = {pool.submit(run_case, c, str(folder)): c for c in todo}
                 for fut in as_completed(futures):
                     records[futures[fut]] = fut.result()
