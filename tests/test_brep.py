@@ -212,3 +212,51 @@ def test_a_thick_gyroid_sheet_falls_back_to_eighth_boxes():
     assert result.failures() == []
     assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
     assert result.volume_fraction == pytest.approx(0.7, abs=0.001)
+
+
+def _two_edge_vertices_in_one_plane(shape, L):
+    """Vertices where exactly two edges meet, both in one coordinate plane, off every cell
+    boundary plane (the joins join.py makes; on a boundary plane the neighbour cell of a
+    lattice adds edges), counted on the OCC shape: (such vertices, edges)."""
+    import numpy as np
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as Map
+    from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX
+    from OCP.TopExp import TopExp
+    from OCP.TopoDS import TopoDS
+
+    def plane(edge):
+        c = BRepAdaptor_Curve(TopoDS.Edge(edge))
+        p = np.array([[c.Value(t).X(), c.Value(t).Y(), c.Value(t).Z()]
+                      for t in np.linspace(c.FirstParameter(), c.LastParameter(), 9)])
+        axis = int(np.argmin(np.ptp(p, axis=0)))
+        return (axis, round(p[0, axis] / L, 9)) if np.ptp(p[:, axis]) < 1e-9 * L else None
+
+    amap = Map()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_VERTEX, TopAbs_EDGE, amap)
+    joinable = 0
+    for i in range(1, amap.Size() + 1):
+        edges = []
+        for e in amap.FindFromIndex(i):
+            if not any(e.IsSame(o) for o in edges):
+                edges.append(e)
+        if len(edges) != 2 or plane(edges[0]) is None or plane(edges[0]) != plane(edges[1]):
+            continue
+        p = BRep_Tool.Pnt_s(TopoDS.Vertex(amap.FindKey(i)))
+        if all(abs(v / L - round(v / L)) > 1e-9 for v in (p.X(), p.Y(), p.Z())):
+            joinable += 1
+    emap = Map()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_VERTEX, emap)
+    return joinable, emap.Size()
+
+
+def test_curves_that_meet_only_each_other_are_one_edge():
+    """After merging charts, an I-WP 0.7 cell had 314 vertices where just two curves of one
+    plane meet (900 edges); join.py makes each such run one edge."""
+    spec = make_spec("iwp", porosity=0.7)
+    result = build_brep(spec)
+    joinable, edges = _two_edge_vertices_in_one_plane(result.occ, spec.cell_size)
+    assert joinable == 0
+    assert edges <= 640  # 900 before the joins
+    assert result.check.valid and result.check.free_edges == 0

@@ -245,9 +245,11 @@ def _skeleton_on(sk: CellSkeleton, samples: np.ndarray) -> CellSkeleton:
     _trace_curves(sk, samples)
     _find_charts(sk, samples)
     _find_caps(sk)
-    from .merge import merge_charts  # merge builds on this module
+    from .join import join_curves  # merge and join build on this module
+    from .merge import merge_charts
 
     merge_charts(sk)
+    join_curves(sk)
     return sk
 
 
