@@ -20,14 +20,13 @@ fraction to ~1e-13 in c (brentq's xtol was 1e-10), in a handful of evaluations.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import brentq, root_scalar
 
 from .errors import InputError
+from .roots import bracketed_roots
 from .surfaces import TWO_PI, Surface
 from .symmetry import line_orbits
 
@@ -147,8 +146,9 @@ def solve_level(surface: Surface, volume_fraction_target: float, network: str, b
                 n: int = DEFAULT_LINES) -> float:
     """The level c in bounds whose volume fraction is the target.
 
-    Newton on the monotone VF(c) with its exact slope, started from brentq at n = 64 (cheap,
-    ~1e-3 off); brentq at n if Newton does not converge to a residual below 1e-10 in the bounds.
+    Newton on the monotone VF(c) with its exact slope, started from the same solve at n = 64
+    (cheap, ~1e-3 off), safeguarded by bisection (roots.py): VF jumps by up to ~2e-6 where
+    grazing lines gain a root pair, and there the bracket still closes on the jump.
     """
     _check_network(network)
     lo, hi = bounds
@@ -159,52 +159,26 @@ def solve_level(surface: Surface, volume_fraction_target: float, network: str, b
             f"volume fraction {target:.4f} is outside the range this {network} "
             f"{surface.name} reaches ({vf_lo:.4f} to {vf_hi:.4f})"
         )
+    def residual(c: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        vf, slope = volume_fraction_slope(surface, float(c[0]), network, n)
+        return np.array([vf - target]), np.array([slope])
 
-    bracket = [lo, hi]
-    if n > _COARSE_LINES:
-        step = _NewtonResidual(surface, network, n, target, bracket)
-        with warnings.catch_warnings():  # a zero slope (a step out of the range) ends in brentq below
-            warnings.simplefilter("ignore", RuntimeWarning)
-            newton = root_scalar(step, x0=_coarse_start(surface, target, network, bounds, (vf_lo, vf_hi)),
-                                 fprime=True, method="newton", xtol=1e-13, maxiter=12)
-        # a huge slope (a line grazing exactly at a sample) could fake a tiny step: check the residual
-        if newton.converged and lo <= newton.root <= hi and abs(step.last) < 1e-10:
-            return float(newton.root)
-    # VF jumps (by up to ~2e-6, where grazing lines gain a root pair) can leave Newton no root to find
-    return float(brentq(lambda c: volume_fraction(surface, c, network, n) - target, *bracket, xtol=1e-13))
-
-
-@dataclass
-class _NewtonResidual:
-    """VF(c) - target and its slope for root_scalar; keeps the last residual and narrows the
-    bracket with every iterate, so a brentq fallback starts where Newton ended."""
-
-    surface: Surface
-    network: str
-    n: int
-    target: float
-    bracket: list[float]
-    last: float = np.inf
-
-    def __call__(self, c: float) -> tuple[float, float]:
-        vf, slope = volume_fraction_slope(self.surface, c, self.network, self.n)
-        self.last = vf - self.target
-        if self.bracket[0] <= c <= self.bracket[1]:
-            self.bracket[0 if self.last < 0 else 1] = c
-        return self.last, slope
+    start = [_coarse_start(surface, target, network, bounds, (vf_lo, vf_hi))] if n > _COARSE_LINES else None
+    return float(bracketed_roots(residual, [lo], [hi], [vf_lo - target], [vf_hi - target], 1e-13, start)[0])
 
 
 def _coarse_start(surface: Surface, target: float, network: str, bounds: tuple[float, float],
                   reach: tuple[float, float]) -> float:
-    """brentq on the n = 64 volume fraction, stretched to the fine one's values at the bounds
-    (reach) so that it brackets every target the fine one reaches, right up to the ends."""
+    """The solve on the n = 64 volume fraction, stretched to the fine one's values at the
+    bounds (reach) so that it brackets every target the fine one reaches, right up to the ends."""
     lo, hi = bounds
     coarse_lo, coarse_hi = (volume_fraction(surface, c, network, _COARSE_LINES) for c in bounds)
     if not coarse_hi > coarse_lo:
         return 0.5 * (lo + hi)
     stretch = (reach[1] - reach[0]) / (coarse_hi - coarse_lo)
 
-    def coarse(c: float) -> float:
-        return reach[0] + (volume_fraction(surface, c, network, _COARSE_LINES) - coarse_lo) * stretch - target
+    def coarse(c: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        vf, slope = volume_fraction_slope(surface, float(c[0]), network, _COARSE_LINES)
+        return np.array([reach[0] + (vf - coarse_lo) * stretch - target]), np.array([slope * stretch])
 
-    return float(brentq(coarse, lo, hi, xtol=1e-8))
+    return float(bracketed_roots(coarse, [lo], [hi], [reach[0] - target], [reach[1] - target], 1e-8)[0])

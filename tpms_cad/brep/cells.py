@@ -21,11 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 from scipy.spatial import cKDTree
 from skimage.measure import find_contours, marching_cubes
 
 from ..errors import ValidationError
+from ..roots import bracketed_roots
 from ..spec import LatticeSpec
 
 Offset = tuple[int, int, int]
@@ -286,20 +286,36 @@ def template_keys(m: int):
 
 
 def _find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
+    """Every crossing of every level along every template edge, bracketed by the samples
+    (each sign change between two samples is one root), all solved in one batch."""
     delta = sk.delta
     surf, L = sk.spec.surface, sk.spec.cell_size
+    brackets = []  # (level index, edge, lo coordinate, f at lo, f at hi)
     for edge in template_keys(sk.m):
         vals = _edge_samples(sk, samples, edge)
         base = sk.node(edge[1])
         for li, s in enumerate(sk.levels):
             d = vals - s
-            cross = np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]
-            roots = []
-            for k in cross:
-                def f(t: float) -> float:
-                    return float(surf.field(_point_on_edge(sk, edge, t), L)) - s
-                roots.append(brentq(f, base + k * delta, base + (k + 1) * delta, xtol=1e-14 * L, rtol=1e-15))
-            sk.roots[(li, edge)] = roots
+            sk.roots[(li, edge)] = []
+            for k in np.nonzero((d[:-1] <= 0) != (d[1:] <= 0))[0]:
+                brackets.append((li, edge, base + k * delta, d[k], d[k + 1]))
+    if not brackets:
+        return
+    lo = np.array([b[2] for b in brackets])
+    level = np.array([sk.levels[b[0]] for b in brackets])
+    axis = np.array([b[1][0] for b in brackets])
+    base = np.array([_point_on_edge(sk, b[1], 0.0) for b in brackets])
+
+    def along_edges(t: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = base[index].copy()
+        p[np.arange(len(index)), axis[index]] = t
+        grad = surf.field_gradient(p, L)
+        return surf.field(p, L) - level[index], grad[np.arange(len(index)), axis[index]]
+
+    roots = bracketed_roots(along_edges, lo, lo + delta, [b[3] for b in brackets], [b[4] for b in brackets],
+                            xtol=1e-14 * L)
+    for (li, edge, *_), t in zip(brackets, roots):
+        sk.roots[(li, edge)].append(float(t))
 
 
 def root_point(sk: CellSkeleton, v: VertexRef) -> np.ndarray:
@@ -575,7 +591,7 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
     w /= np.linalg.norm(w, axis=1, keepdims=True)
     rows = np.arange(len(N))
     for k in range(iterations):
-        worst = N[rows, np.argmin(np.einsum("cnk,ck->cn", N, w), axis=1)]
+        worst = N[rows, np.argmin(np.matmul(N, w[:, :, None])[..., 0], axis=1)]  # 4x einsum's speed
         w = w + (worst - w) / (k + 2)
         w /= np.linalg.norm(w, axis=1, keepdims=True)
     return w
