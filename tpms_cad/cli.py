@@ -283,6 +283,57 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- fea ----------------------------------------------------------------------------------
+def _cmd_fea(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from .fea import compress_step, material
+
+    E, nu = material(args.material, args.youngs, args.poisson)
+    if args.vtu:
+        check_writable(args.vtu, (".vtu",))
+    progress = Progress(False if args.quiet else None)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="tpms-cad-fea-") as tmp:
+        if args.file:
+            if not Path(args.file).is_file():
+                raise InputError(f"no such file '{args.file}'")
+            from .export import read_step_parameters
+
+            step, header = args.file, read_step_parameters(args.file)
+            cell_size = args.cell_size or (float(header["cell_size"]) if "cell_size" in header else None)
+            design = header
+        else:
+            from .api import build_brep
+            from .export import export_step
+
+            if args.cell_size is None:
+                args.cell_size = 1.0
+            spec = _spec_from(args)
+            result = build_brep(spec, progress=progress)
+            if result.failures():
+                raise ValidationError(f"the B-rep failed its checks ({'; '.join(result.failures())})")
+            step = str(Path(tmp) / "body.step")
+            export_step(result.occ, step, spec.describe())
+            cell_size, design = spec.cell_size, spec.describe()
+        fea = compress_step(step, E, nu, strain=args.strain, size=args.size, order=args.order,
+                            cell_size=cell_size, vtu=args.vtu, progress=progress)
+    out = {"design": design, **fea.as_dict(), "wall_seconds": time.perf_counter() - t0}
+    if args.json:
+        print(json.dumps(out, indent=2, default=str))
+        return 0
+    print(f"compression along z, strain {fea.strain:g}, E_s {fea.youngs:g} MPa, nu {fea.poisson:g}")
+    print(f"  E_eff {fea.e_eff:.6g} MPa   E_eff / E_s {fea.e_ratio:.4f}   relative density {fea.relative_density:.4f}")
+    print(f"  reaction {fea.reaction:.6g} N on {fea.box_area:.6g} mm^2   von Mises max {fea.von_mises_max:.4g} MPa, "
+          f"99th percentile {fea.von_mises_p99:.4g} MPa")
+    iterations = f", {fea.iterations} iterations" if fea.iterations else ""
+    print(f"  {fea.elements} tetrahedra (order {fea.order}), {fea.dofs} unknowns, {fea.solver}{iterations}; "
+          f"{out['wall_seconds']:.1f} s")
+    if args.vtu:
+        print(f"  wrote {args.vtu} (displacement, von Mises)")
+    return 0
+
+
 # --- report -------------------------------------------------------------------------------
 def _cmd_report(args: argparse.Namespace) -> int:
     from .morphology import morphology
@@ -498,6 +549,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_common(p)
     p.set_defaults(func=_cmd_mesh)
+
+    p = sub.add_parser("fea", help="compression FEA: effective modulus and von Mises stress (scikit-fem)",
+                       description="Linear-elastic compression along z of a STEP body, or of a lattice built "
+                       "from the structure options: bottom face held in z, top face moved by strain x height, "
+                       "rigid-body motion removed without over-constraint (the chapter's 3.9 set-up). Prints "
+                       "E_eff = reaction / (box area x strain), E_eff / E_s, relative density and von Mises "
+                       "stress. Units mm, N, MPa.")
+    p.add_argument("file", nargs="?", help="STEP file (else the lattice of the structure options)")
+    _add_spec_arguments(p)
+    p.set_defaults(cell_size=None)
+    mat = p.add_argument_group("material")
+    mat.add_argument("--material", help="ti6al4v (110 GPa, 0.3; default) or 316l (193 GPa, 0.3)")
+    mat.add_argument("--youngs", type=float, help="Young's modulus E_s in MPa (with --poisson)")
+    mat.add_argument("--poisson", type=float, help="Poisson's ratio (with --youngs)")
+    p.add_argument("--strain", type=float, default=0.01, help="compressive strain (default 0.01)")
+    p.add_argument("--size", type=float, default=None, help="element size in mm (default 0.1 x cell size)")
+    p.add_argument("--order", type=int, default=2, choices=[1, 2], help="tetrahedra: 2 quadratic (default), 1 linear")
+    p.add_argument("--vtu", help="write displacement and von Mises stress for ParaView")
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    _add_common(p)
+    p.set_defaults(func=_cmd_fea)
 
     p = sub.add_parser("report", help="morphology: porosity, surface area, walls, pores, curvature, verdict",
                        description="Porosity, solid volume, surface area and S/V, wall thickness, pore size "

@@ -1,0 +1,261 @@
+"""Compression of a lattice between plates by linear-elastic FEA: the chapter's 3.8-3.9.
+
+The body is meshed by gmsh (femesh.tet_mesh, quadratic tetrahedra by default) and solved
+with scikit-fem: vector P2 (or P1) Lagrange elements, isotropic linear elasticity, assembled
+by scikit-fem and solved by scipy's sparse LU (up to DIRECT_DOFS unknowns) or by conjugate
+gradients preconditioned with pyamg's smoothed aggregation, given the six rigid-body modes
+as near-null space (larger problems, where LU's fill-in costs gigabytes).
+
+Boundary conditions (the chapter's 3.9 set-up): every node of the bottom face z = z_min held
+in z, the top face z = z_max moved by -strain * H in z, both free to slide sideways; the
+rigid-body motions left are removed by holding one bottom node in x and y and a second one,
+at the other end in x, in y (no over-constraint: the lateral faces stay free). The
+effective modulus is Hooke's law on the box: E_eff = F / (A_box * strain), F the total
+reaction on the top face. A prism of constant cross-section gives E_s * A_solid / A_box
+exactly, which is what the tests check.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError, ValidationError
+from .progress import Progress
+
+# Young's modulus (MPa) and Poisson's ratio of the implant alloys the chapter's users print
+MATERIALS = {"ti6al4v": (110e3, 0.3), "316l": (193e3, 0.3)}
+DIRECT_DOFS = 60_000  # above this, AMG-preconditioned CG instead of sparse LU
+MAX_STRAIN = 0.05  # linear elasticity is a small-strain model
+
+
+@dataclass
+class FeaResult:
+    """What the compression test measured (units mm, N, MPa)."""
+
+    youngs: float
+    poisson: float
+    strain: float
+    height: float
+    box_area: float
+    reaction: float  # total force on the top face, N (positive in compression)
+    e_eff: float
+    e_ratio: float  # E_eff / E_s
+    relative_density: float  # solid volume of the mesh / box volume
+    von_mises_max: float
+    von_mises_p99: float  # 99th percentile over the quadrature points
+    order: int
+    elements: int
+    nodes: int
+    dofs: int
+    solver: str
+    iterations: int | None = None
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def material(name: str | None = None, youngs: float | None = None, poisson: float | None = None) -> tuple[float, float]:
+    """(E, nu) of a named material or given values; one-line errors name the valid range."""
+    if youngs is None and poisson is None:
+        key = (name or "ti6al4v").strip().lower()
+        if key not in MATERIALS:
+            raise InputError(f"unknown material '{name}'; valid: {', '.join(MATERIALS)} (or give E and nu)")
+        return MATERIALS[key]
+    if name is not None:
+        raise InputError("give a material name or E and nu, not both")
+    if youngs is None or not (np.isfinite(youngs) and youngs > 0):
+        raise InputError(f"Young's modulus must be a positive number of MPa, got {youngs}")
+    if poisson is None or not (np.isfinite(poisson) and -1.0 < poisson < 0.5):
+        raise InputError(f"Poisson's ratio must be in (-1, 0.5), got {poisson}")
+    return float(youngs), float(poisson)
+
+
+def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, strain: float = 0.01,
+                  size: float | None = None, order: int = 2, cell_size: float | None = None,
+                  solver: str = "auto", vtu: str | os.PathLike | None = None,
+                  progress: Progress | None = None) -> FeaResult:
+    """Mesh a STEP solid with gmsh and compress it along z (see the module docstring)."""
+    from .femesh import tet_mesh
+
+    _check_strain(strain)
+    progress = progress or Progress.quiet()
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="tpms-cad-fea-") as tmp:
+        msh = Path(tmp) / "body.msh"
+        tet_mesh(step_path, msh, size=size, order=order, cell_size=cell_size, progress=progress)
+        points, tets = _read_tets(msh, order)
+    meshed = time.perf_counter() - t0
+    result = compress(points, tets, youngs, poisson, strain, solver=solver, vtu=vtu, progress=progress)
+    result.seconds = {"mesh": meshed, **result.seconds}
+    return result
+
+
+def _check_strain(strain: float) -> None:
+    if not (np.isfinite(strain) and 0.0 < strain <= MAX_STRAIN):
+        raise InputError(f"strain must be in (0, {MAX_STRAIN:g}] (linear elasticity is a small-strain model), got {strain}")
+
+
+def _read_tets(msh: Path, order: int) -> tuple[np.ndarray, np.ndarray]:
+    import meshio
+
+    mesh = meshio.read(msh)
+    kind = "tetra10" if order == 2 else "tetra"
+    blocks = [c.data for c in mesh.cells if c.type == kind]
+    if not blocks:
+        raise ValidationError(f"the mesh holds no {kind} elements")
+    return np.asarray(mesh.points, dtype=float), np.concatenate(blocks)
+
+
+def compress(points: np.ndarray, tets: np.ndarray, youngs: float, poisson: float, strain: float = 0.01,
+             solver: str = "auto", vtu: str | os.PathLike | None = None,
+             progress: Progress | None = None) -> FeaResult:
+    """Compress a tetrahedral mesh (4- or 10-node tets in gmsh/meshio node order) along z."""
+    from skfem import Basis, ElementTetP1, ElementTetP2, ElementVector, asm, condense
+    from skfem.models.elasticity import lame_parameters, linear_elasticity
+
+    _check_strain(strain)
+    if solver not in ("auto", "direct", "amg"):
+        raise InputError(f"unknown solver '{solver}'; valid: auto, direct, amg")
+    progress = progress or Progress.quiet()
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    mesh, order = _skfem_mesh(points, tets)
+    element = ElementVector(ElementTetP2() if order == 2 else ElementTetP1())
+    basis = Basis(mesh, element, intorder=2 if order == 2 else 1)
+    progress.step(f"assembling {basis.N} unknowns on {mesh.nelements} tetrahedra")
+    lam, mu = lame_parameters(youngs, poisson)
+    K = asm(linear_elasticity(lam, mu), basis)
+    times["assemble"] = time.perf_counter() - t0
+
+    z = mesh.p[2]
+    z_min, z_max = float(z.min()), float(z.max())
+    height = z_max - z_min
+    tol = 1e-7 * height
+    bottom = basis.get_dofs(lambda x: x[2] < z_min + tol)
+    top = basis.get_dofs(lambda x: x[2] > z_max - tol)
+    bottom_z, top_z = bottom.all("u^3"), top.all("u^3")
+    if not len(bottom_z) or not len(top_z):
+        raise ValidationError("the body has no faces on its bottom and top planes to press between")
+    held = _rigid_body_holds(basis, bottom)
+    u = np.zeros(basis.N)
+    u[top_z] = -strain * height
+    fixed = np.unique(np.concatenate([bottom_z, top_z, held]))
+    A, b, _, free = condense(K, np.zeros(basis.N), x=u, D=fixed)
+
+    t1 = time.perf_counter()
+    use_direct = solver == "direct" or (solver == "auto" and len(free) <= DIRECT_DOFS)
+    progress.step(f"solving {len(free)} unknowns ({'sparse LU' if use_direct else 'AMG + CG'})")
+    if use_direct:
+        from scipy.sparse.linalg import spsolve
+
+        u[free] = spsolve(A.tocsc(), b)
+        iterations = None
+    else:
+        u[free], iterations = _amg_solve(A, b, _rigid_body_modes(basis)[free])
+    times["solve"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    reaction = float(-(K @ u)[top_z].sum())
+    x, y = mesh.p[0], mesh.p[1]
+    box_area = float((x.max() - x.min()) * (y.max() - y.min()))
+    vm = _von_mises(basis, u, lam, mu)
+    volume = float(basis.dx.sum())
+    e_eff = reaction / (box_area * strain)
+    result = FeaResult(
+        youngs=youngs, poisson=poisson, strain=strain, height=height, box_area=box_area,
+        reaction=reaction, e_eff=e_eff, e_ratio=e_eff / youngs,
+        relative_density=volume / (box_area * height),
+        von_mises_max=float(vm.max()), von_mises_p99=float(np.percentile(vm, 99)),
+        order=order, elements=int(mesh.nelements), nodes=int(len(points)), dofs=int(basis.N),
+        solver="sparse LU" if use_direct else "AMG + CG", iterations=iterations, seconds=times,
+    )
+    if vtu is not None:
+        _write_vtu(vtu, mesh, basis, u, vm)
+    times["post"] = time.perf_counter() - t2
+    return result
+
+
+def _skfem_mesh(points: np.ndarray, tets: np.ndarray):
+    from skfem import MeshTet
+    from skfem.io.meshio import from_meshio
+    import meshio
+
+    if tets.shape[1] == 10:
+        return from_meshio(meshio.Mesh(points, [("tetra10", tets)])), 2
+    if tets.shape[1] == 4:
+        used = np.unique(tets)
+        index = np.full(len(points), -1)
+        index[used] = np.arange(len(used))
+        return MeshTet(points[used].T, index[tets].T), 1
+    raise InputError(f"tetrahedra must have 4 or 10 nodes, got {tets.shape[1]}")
+
+
+def _rigid_body_holds(basis, bottom) -> np.ndarray:
+    """x and y of the bottom node with the smallest x, y of the one with the largest x."""
+    nx, ny = bottom.nodal["u^1"], bottom.nodal["u^2"]
+    xs = basis.doflocs[0, nx]
+    first, last = int(np.argmin(xs)), int(np.argmax(xs))
+    return np.array([nx[first], ny[first], ny[last]])
+
+
+def _rigid_body_modes(basis) -> np.ndarray:
+    """The six rigid-body displacement fields (3 translations, 3 rotations) at every dof."""
+    comp = np.zeros(basis.N, dtype=int)
+    for c, idx in enumerate(basis.split_indices()):
+        comp[idx] = c
+    X = basis.doflocs - basis.doflocs.mean(axis=1, keepdims=True)
+    B = np.zeros((basis.N, 6))
+    for c in range(3):
+        B[comp == c, c] = 1.0
+    for k, (a, b) in enumerate(((0, 1), (1, 2), (2, 0))):  # rotation in the a-b plane
+        B[comp == a, 3 + k] = -X[b, comp == a]
+        B[comp == b, 3 + k] = X[a, comp == b]
+    return B
+
+
+def _amg_solve(A, b: np.ndarray, modes: np.ndarray, tol: float = 1e-10, maxiter: int = 2000) -> tuple[np.ndarray, int]:
+    import pyamg
+
+    ml = pyamg.smoothed_aggregation_solver(A.tocsr(), B=modes, symmetry="symmetric", strength="symmetric")
+    residuals: list[float] = []
+    x = ml.solve(b, tol=tol, accel="cg", maxiter=maxiter, residuals=residuals)
+    if residuals and residuals[-1] > tol * max(residuals[0], 1e-300) * 10:
+        raise ValidationError(f"the AMG solve did not converge ({len(residuals)} iterations, "
+                              f"residual {residuals[-1] / residuals[0]:.1e})")
+    return x, len(residuals)
+
+
+def _von_mises(basis, u: np.ndarray, lam: float, mu: float) -> np.ndarray:
+    """von Mises stress at every quadrature point (MPa), flattened."""
+    from skfem.helpers import sym_grad, trace
+
+    du = basis.interpolate(u)
+    eps = sym_grad(du)
+    tr = trace(eps)
+    s = 2 * mu * eps
+    for i in range(3):
+        s[i, i] = s[i, i] + lam * tr
+    dev = s - np.eye(3)[:, :, None, None] * (trace(s) / 3.0)
+    return np.sqrt(1.5 * np.einsum("ij...,ij...->...", dev, dev)).ravel()
+
+
+def _write_vtu(path: str | os.PathLike, mesh, basis, u: np.ndarray, vm: np.ndarray) -> None:
+    """Corner nodes with their displacement, and each element's mean von Mises (ParaView)."""
+    import meshio
+
+    from .fileio import atomic_path
+
+    nodal = basis.nodal_dofs  # (3, vertices): the dofs of u_x, u_y, u_z at the mesh vertices
+    displacement = np.stack([u[nodal[c]] for c in range(3)], axis=1)
+    per_element = vm.reshape(mesh.nelements, -1).mean(axis=1)
+    out = meshio.Mesh(mesh.p[:, :mesh.nvertices].T, [("tetra", mesh.t[:4].T)], point_data={"displacement": displacement},
+                      cell_data={"von_mises": [per_element]})
+    with atomic_path(Path(path)) as tmp:
+        meshio.write(tmp, out, file_format="vtu")
