@@ -274,8 +274,18 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     if cell_size is None and "cell_size" in (header := read_step_parameters(args.file)):
         cell_size = float(header["cell_size"])
     progress = Progress(False if args.quiet else None)
+    load = None
+    if args.deck:
+        from .deck import Compression
+        from .fea import _check_strain, material
+
+        if Path(args.output).suffix.lower() != ".inp":
+            raise InputError("--deck compression writes an Abaqus .inp; give -o job.inp")
+        _check_strain(args.strain)
+        load = Compression(*material(args.material, args.youngs, args.poisson), args.strain,
+                           name=(args.material or "solid").upper())
     result = tet_mesh(args.file, args.output, size=args.size, order=args.order, cell_size=cell_size,
-                      curvature=args.curvature, force=args.force, progress=progress)
+                      curvature=args.curvature, force=args.force, progress=progress, load=load)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
     else:
@@ -316,8 +326,10 @@ def _cmd_fea(args: argparse.Namespace) -> int:
             step = str(Path(tmp) / "body.step")
             export_step(result.occ, step, spec.describe())
             cell_size, design = spec.cell_size, spec.describe()
+        if args.solver == "calculix":
+            return _fea_in_calculix(args, step, Path(tmp), design, E, nu, cell_size, progress, t0)
         fea = compress_step(step, E, nu, strain=args.strain, size=args.size, order=args.order,
-                            cell_size=cell_size, vtu=args.vtu, progress=progress)
+                            cell_size=cell_size, solver=args.solver, vtu=args.vtu, progress=progress)
     out = {"design": design, **fea.as_dict(), "wall_seconds": time.perf_counter() - t0}
     if args.json:
         print(json.dumps(out, indent=2, default=str))
@@ -331,6 +343,38 @@ def _cmd_fea(args: argparse.Namespace) -> int:
           f"{out['wall_seconds']:.1f} s")
     if args.vtu:
         print(f"  wrote {args.vtu} (displacement, von Mises)")
+    return 0
+
+
+def _fea_in_calculix(args, step, folder: Path, design, E: float, nu: float, cell_size, progress, t0: float) -> int:
+    """The same test as a compression deck run by CalculiX (a cross-check on the built-in solver)."""
+    import shutil
+    from dataclasses import asdict
+
+    from .deck import Compression
+    from .fea import CCX_HINT, _check_strain, calculix
+    from .femesh import tet_mesh
+
+    if shutil.which("ccx") is None:
+        raise InputError(CCX_HINT)
+    if args.vtu:
+        raise InputError("--vtu needs the built-in solver (CalculiX writes its own .frd)")
+    _check_strain(args.strain)
+    deck = folder / "job.inp"
+    mesh = tet_mesh(step, deck, size=args.size, order=args.order, cell_size=cell_size, progress=progress,
+                    load=Compression(E, nu, args.strain))
+    progress.step(f"CalculiX: {mesh.elements} tetrahedra")
+    r = calculix(deck, E, args.strain)
+    out = {"design": design, "solver": "calculix", "youngs": E, "poisson": nu, "strain": args.strain,
+           "elements": mesh.elements, "nodes": mesh.nodes, "order": mesh.order, **asdict(r),
+           "wall_seconds": time.perf_counter() - t0}
+    if args.json:
+        print(json.dumps(out, indent=2, default=str))
+        return 0
+    print(f"compression along z in CalculiX, strain {args.strain:g}, E_s {E:g} MPa, nu {nu:g}")
+    print(f"  E_eff {r.e_eff:.6g} MPa   E_eff / E_s {r.e_ratio:.4f}")
+    print(f"  reaction {r.reaction:.6g} N on {r.box_area:.6g} mm^2")
+    print(f"  {mesh.elements} tetrahedra (order {mesh.order}); ccx {r.seconds:.1f} s, {out['wall_seconds']:.1f} s in all")
     return 0
 
 
@@ -545,6 +589,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--curvature", type=int, default=12,
                    help="refine to this many elements per 2 pi of curvature radius (0 = off; default 12)")
     p.add_argument("--cell-size", type=float, default=None, help="cell size in mm, for the default element size")
+    p.add_argument("--deck", choices=["compression"],
+                   help="with -o job.inp: a runnable Abaqus/CalculiX deck of the chapter's compression test "
+                   "(material, section, bottom held, top pressed, reaction output)")
+    p.add_argument("--material", help="deck material: ti6al4v (110 GPa, 0.3; default) or 316l (193 GPa, 0.3)")
+    p.add_argument("--youngs", type=float, help="deck Young's modulus in MPa (with --poisson)")
+    p.add_argument("--poisson", type=float, help="deck Poisson's ratio (with --youngs)")
+    p.add_argument("--strain", type=float, default=0.01, help="deck compressive strain (default 0.01)")
     p.add_argument("--force", action="store_true", help="write even if the quality check fails")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_common(p)
@@ -566,6 +617,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strain", type=float, default=0.01, help="compressive strain (default 0.01)")
     p.add_argument("--size", type=float, default=None, help="element size in mm (default 0.1 x cell size)")
     p.add_argument("--order", type=int, default=2, choices=[1, 2], help="tetrahedra: 2 quadratic (default), 1 linear")
+    p.add_argument("--solver", default="auto", choices=["auto", "direct", "amg", "calculix"],
+                   help="auto (default): sparse LU up to 60k unknowns, else AMG + CG; calculix: run the "
+                   "compression deck in CalculiX's ccx instead (a cross-check)")
     p.add_argument("--vtu", help="write displacement and von Mises stress for ParaView")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     _add_common(p)

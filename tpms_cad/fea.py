@@ -18,6 +18,7 @@ exactly, which is what the tests check.
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
@@ -95,6 +96,65 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
     result = compress(points, tets, youngs, poisson, strain, solver=solver, vtu=vtu, progress=progress)
     result.seconds = {"mesh": meshed, **result.seconds}
     return result
+
+
+@dataclass
+class CalculixResult:
+    """CalculiX's answer to the same deck: the total reaction on `top` and what it gives."""
+
+    reaction: float  # N, positive in compression
+    e_eff: float
+    e_ratio: float
+    box_area: float
+    height: float
+    seconds: float
+
+
+CCX_HINT = "CalculiX is not installed (Debian/Ubuntu: apt-get install calculix-ccx; it provides 'ccx')"
+
+
+def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixResult:
+    """Run a compression deck (deck.py) in CalculiX's ccx and read the reaction from the .dat."""
+    import shutil
+    import subprocess
+
+    from .deck import _block
+
+    ccx = shutil.which("ccx")
+    if ccx is None:
+        raise InputError(CCX_HINT)
+    deck = Path(deck)
+    text = deck.read_text()
+    nodes = np.array([[float(v) for v in line.split(",")[1:4]] for line in _block(text, r"\*NODE").splitlines()
+                      if line.strip()])
+    env = {**os.environ, "OMP_NUM_THREADS": str(len(os.sched_getaffinity(0)))}
+    t0 = time.perf_counter()
+    run = subprocess.run([ccx, "-i", deck.stem], cwd=deck.parent, capture_output=True, text=True, env=env)
+    dat = deck.with_suffix(".dat")
+    if run.returncode != 0 or not dat.is_file():
+        tail = (run.stdout + run.stderr).strip().splitlines()[-3:]
+        raise ValidationError(f"CalculiX failed on {deck.name}: {' / '.join(tail)}")
+    m = re.search(r"total force \(fx,fy,fz\) for set TOP.*?\n\s*\n?\s*(\S+)\s+(\S+)\s+(\S+)",
+                  dat.read_text(), flags=re.I | re.S)
+    if m is None:
+        raise ValidationError(f"no total reaction on 'top' in {dat.name}")
+    reaction = -float(m.group(3))
+    span = np.ptp(nodes, axis=0)
+    area = float(span[0] * span[1])
+    e_eff = reaction / (area * strain)
+    return CalculixResult(reaction, e_eff, e_eff / youngs, area, float(span[2]), time.perf_counter() - t0)
+
+
+def read_inp_tets(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and tetrahedra of an Abaqus .inp (meshio's reader), for the built-in solver on the
+    very mesh CalculiX gets."""
+    import meshio
+
+    mesh = meshio.read(path, file_format="abaqus")
+    blocks = [c.data for c in mesh.cells if c.type in ("tetra10", "tetra")]
+    if not blocks:
+        raise ValidationError(f"'{path}' holds no tetrahedra")
+    return np.asarray(mesh.points, dtype=float), np.concatenate(blocks)
 
 
 def _check_strain(strain: float) -> None:

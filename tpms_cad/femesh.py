@@ -15,7 +15,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
@@ -23,6 +23,9 @@ from .errors import InputError, ValidationError
 from .fileio import atomic_path
 from .progress import Progress
 from .quiet import c_stdout_silenced
+
+if TYPE_CHECKING:
+    from .deck import Compression
 
 MESH_SUFFIXES = (".msh", ".inp", ".vtu")
 DEFAULT_SIZE_PER_CELL = 0.1  # element size = 0.1 x cell size unless --size
@@ -115,17 +118,20 @@ def _write_vtu(gmsh, path: str, tet_type: int, sicn: np.ndarray, gamma: np.ndarr
 def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: float | None = None,
              order: int = 1, cell_size: float | None = None, curvature: int = CURVATURE_ELEMENTS,
              min_sicn: float = MIN_SICN,
-             force: bool = False, progress: Progress | None = None) -> VolumeMesh:
+             force: bool = False, progress: Progress | None = None, load: "Compression | None" = None) -> VolumeMesh:
     """Mesh a STEP solid with tetrahedra and write .msh / .inp / .vtu (atomically).
 
     size defaults to 0.1 x cell_size (from the argument, else the smaller of the box's x and y
     extent); curvature > 0 also refines where the faces bend (that many elements per 2 pi of
     curvature radius), which keeps thin, curved sheets' volume. Raises ValidationError, writing nothing, if an element is inverted or the worst
-    SICN is below min_sicn, unless force."""
+    SICN is below min_sicn, unless force. An .inp gets a *HEADING with the STEP header's design
+    parameters (no paths) and, given a load, the compression test of deck.py (a runnable deck)."""
     progress = progress or Progress.quiet()
     out = Path(output)
     if out.suffix.lower() not in MESH_SUFFIXES:
         raise InputError(f"mesh output '{out}' must end in {' or '.join(MESH_SUFFIXES)}")
+    if load is not None and out.suffix.lower() != ".inp":
+        raise InputError(f"a compression deck is an Abaqus .inp; '{out}' is not")
     if order not in GMSH_TET:
         raise InputError(f"--order must be 1 or 2, got {order}")
     if size is not None and not (np.isfinite(size) and size > 0):
@@ -209,8 +215,18 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
                     gmsh.option.setNumber("Mesh.SaveGroupsOfNodes", 1)  # NSET per physical group
                     gmsh.option.setNumber("Mesh.SaveGroupsOfElements", -1000)  # only 3-D element sets
                 gmsh.write(tmp)
+                if out.suffix.lower() == ".inp":
+                    _finish_deck(tmp, step_path, load)
         times["write"] = time.perf_counter() - t2
     return result
+
+
+def _finish_deck(path: str, step_path: str | os.PathLike, load) -> None:
+    from .deck import rewrite
+    from .export import read_step_parameters
+
+    text = Path(path).read_text()
+    Path(path).write_text(rewrite(text, read_step_parameters(step_path), load))
 
 
 def mesh_failures(mesh: VolumeMesh, min_sicn: float = MIN_SICN) -> list[str]:
