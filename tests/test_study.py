@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import matplotlib.pyplot as plt
+import pytest
 
 EXE = [sys.executable, "-m", "tpms_cad.cli"]
 
@@ -40,3 +41,49 @@ def test_study_bad_input_is_one_line(tmp_path):
     r = subprocess.run([*EXE, "study", "--porosity", "0.5:0.9:0", "--out", str(tmp_path / "s")],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "step > 0" in r.stderr and r.stderr.strip().count("\n") == 0
+
+
+def test_gibson_ashby_fit_recovers_a_power_law():
+    from tpms_cad.study import gibson_ashby
+
+    rows = [{"type": "gyroid", "relative_density": rho, "e_ratio": 0.3 * rho ** 2.1} for rho in (0.1, 0.2, 0.4)]
+    rows += [{"type": "diamond", "relative_density": 0.3, "e_ratio": 0.05}]  # one case: no fit
+    fits = gibson_ashby(rows)
+    assert set(fits) == {"gyroid"}
+    assert abs(fits["gyroid"]["C"] - 0.3) < 1e-9 and abs(fits["gyroid"]["n"] - 2.1) < 1e-9
+
+
+def test_study_runs_on_a_dask_cluster(tmp_path):
+    """The --scheduler path on a Dask LocalCluster: the case runs on the worker, its files land."""
+    from distributed import LocalCluster
+
+    from tpms_cad.study import Case, run_study
+
+    case = Case("primitive", 0.8, 1, 1.0, "sheet", False)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        rows = run_study([case], tmp_path, scheduler=cluster.scheduler_address)
+    assert rows[0]["status"] == "ok" and rows[0]["valid"] and "e_ratio" not in rows[0]
+    assert (tmp_path / "primitive_p80.step").stat().st_size > 100_000 and not (tmp_path / "modulus.png").exists()
+
+
+@pytest.mark.slow
+def test_study_fea_on_a_dask_cluster(tmp_path):
+    """Two cases with FEA on a Dask LocalCluster (the --scheduler path): moduli in the table, the
+    fit and its plot written, and the stiffer case the denser one."""
+    import json
+
+    from distributed import LocalCluster
+
+    from tpms_cad.study import Case, run_study
+
+    cases = [Case("gyroid", p, 1, 1.0, "sheet", False, fea=True) for p in (0.7, 0.8)]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        rows = run_study(cases, tmp_path, scheduler=cluster.scheduler_address)
+    assert [r["status"] for r in rows] == ["ok", "ok"], rows
+    assert rows[0]["e_ratio"] > rows[1]["e_ratio"] > 0
+    assert abs(rows[0]["relative_density"] - 0.3) < 0.005 and abs(rows[1]["relative_density"] - 0.2) < 0.005
+    fit = json.loads((tmp_path / "gibson_ashby.json").read_text())["gyroid"]
+    assert fit["cases"] == 2 and 1.0 < fit["n"] < 3.5
+    assert plt.imread(tmp_path / "modulus.png")[..., :3].std() > 0.01
+    header = (tmp_path / "study.csv").read_text().splitlines()[0]
+    assert "e_ratio" in header and "von_mises_max_mpa" in header

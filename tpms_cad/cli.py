@@ -455,10 +455,15 @@ def _cmd_study(args: argparse.Namespace) -> int:
         raise InputError(f"--out '{out}' is a file; give a folder")
     if not os.access(out if out.exists() else (out.parent if str(out.parent) else Path(".")), os.W_OK):
         raise InputError(f"cannot write into '{out}'")
-    cases = [Case(t, p, args.cells, args.cell_size, args.network, args.stl) for t in names for p in porosities]
+    cases = [Case(t, p, args.cells, args.cell_size, args.network, args.stl, args.fea) for t in names for p in porosities]
     progress = Progress(False if args.quiet else None)
     command = "tpms-cad " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    rows = run_study(cases, out, jobs=args.jobs, progress=progress, command=command)
+    if args.scheduler:
+        from importlib.util import find_spec
+
+        if find_spec("distributed") is None:
+            raise InputError("--scheduler needs Dask: pip install distributed")
+    rows = run_study(cases, out, jobs=args.jobs, progress=progress, command=command, scheduler=args.scheduler)
     failed = [r for r in rows if r.get("status") != "ok"]
     for r in rows:
         state = "skipped (complete)" if r.get("skipped") else r.get("status")
@@ -647,7 +652,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cell-size", type=float, default=1.0, help="cell size in mm (default 1)")
     p.add_argument("--network", default="sheet", choices=["sheet", "solid"])
     p.add_argument("--stl", action="store_true", help="also write each case's STL")
+    p.add_argument("--fea", action="store_true",
+                   help="also compress each case between plates (Ti-6Al-4V, 1 %% strain): E_eff, E_eff / E_s, "
+                   "von Mises; plots modulus against relative density with Gibson-Ashby fits (modulus.png)")
     p.add_argument("--jobs", type=int, default=max(1, os.cpu_count() or 1), help="parallel cases (default: all cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the cases on this Dask cluster (e.g. tcp://host:8786) instead of local processes")
     p.add_argument("--out", required=True, help="output folder")
     _add_common(p)
     p.set_defaults(func=_cmd_study)

@@ -22,7 +22,8 @@ from .progress import Progress
 COLUMNS = ["type", "porosity", "level", "status", "valid", "faces", "volume_fraction", "deviation_max_mm",
            "step_mb", "surface_area_mm2", "surface_to_volume_per_mm", "wall_thickness_min_mm",
            "wall_thickness_mean_mm", "pore_size_max_mm", "pore_size_mean_mm", "void_interconnected",
-           "biomedical_verdict", "seconds", "error"]
+           "biomedical_verdict", "relative_density", "e_eff_mpa", "e_ratio", "von_mises_max_mpa",
+           "von_mises_p99_mpa", "seconds", "error"]
 PLOTTED = [("surface_to_volume_per_mm", "surface / volume (1/mm)"), ("wall_thickness_mean_mm", "mean wall (mm)"),
            ("pore_size_mean_mm", "mean pore (mm)"), ("level", "level constant c")]
 
@@ -35,6 +36,7 @@ class Case:
     cell_size: float
     network: str
     stl: bool
+    fea: bool = False  # also compress it between plates (fea.py): E_eff, E_eff / E_s, von Mises
 
     @property
     def stem(self) -> str:
@@ -73,6 +75,12 @@ def run_case(case: Case, out: str) -> dict:
                    str(folder / f"{case.stem}.png"), title=f"{case.type} {case.porosity:.2f}", size_px=400)
         # the row keeps the porosity asked for (morphology's is 1 - VF, with float noise: 0.30000000000000004)
         record.update({k: v for k, v in morphology(spec).as_dict().items() if k in COLUMNS and k != "porosity"})
+        if case.fea:
+            from .fea import MATERIALS, compress_step
+
+            fea = compress_step(folder / f"{case.stem}.step", *MATERIALS["ti6al4v"], 0.01, cell_size=spec.cell_size)
+            record.update(relative_density=fea.relative_density, e_eff_mpa=fea.e_eff, e_ratio=fea.e_ratio,
+                          von_mises_max_mpa=fea.von_mises_max, von_mises_p99_mpa=fea.von_mises_p99)
         record["status"] = "ok"
     except Exception as exc:  # recorded, the study goes on
         record["error"] = f"{type(exc).__name__}: {exc}"
@@ -91,6 +99,8 @@ def _done(case: Case, out: Path) -> dict | None:
     wanted = [".step", ".png"] + ([".stl"] if case.stl else [])
     if record.get("status") != "ok" or not all((out / f"{case.stem}{ext}").exists() for ext in wanted):
         return None
+    if case.fea and record.get("e_ratio") is None:
+        return None
     return record
 
 
@@ -100,9 +110,12 @@ def _one_process_per_case() -> None:
 
 
 def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
-              progress: Progress | None = None, command: str | None = None) -> list[dict]:
+              progress: Progress | None = None, command: str | None = None,
+              scheduler: str | None = None) -> list[dict]:
     """Run (or resume) every case; write study.csv, study.md, plots and a montage. Returns the rows.
 
+    Cases run on a local process pool of `jobs` workers, or on the Dask cluster whose scheduler
+    is at `scheduler` (its workers need tpms-cad installed and `out` on a shared file system).
     command: how the study was run, written at the top of study.md so the table says where it
     came from."""
     progress = progress or Progress.quiet()
@@ -117,7 +130,11 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
         else:
             todo.append(case)
     with progress.bar(f"study ({len(records)} done before)", total=len(todo)) as bar:
-        if jobs > 1 and len(todo) > 1:
+        if scheduler is not None and todo:
+            for case, record in _on_dask(scheduler, todo, folder):
+                records[case] = record
+                bar.update()
+        elif jobs > 1 and len(todo) > 1:
             with ProcessPoolExecutor(max_workers=jobs, initializer=_one_process_per_case) as pool:
                 futures = {pool.submit(run_case, c, str(folder)): c for c in todo}
                 for fut in as_completed(futures):
@@ -131,7 +148,69 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
     _write_tables(rows, folder, command)
     _plot(rows, folder / "study.png")
     _montage(cases, rows, folder / "montage.png")
+    if any(c.fea for c in cases):
+        fits = gibson_ashby(rows)
+        _plot_modulus(rows, fits, folder / "modulus.png")
+        with atomic_output(folder / "gibson_ashby.json", "w") as fh:
+            json.dump(fits, fh, indent=2)
     return rows
+
+
+def _on_dask(address: str, todo: list[Case], folder: Path):
+    """(case, record) as the cluster finishes them; run_case never raises, so neither does this
+    for a failed case (a lost worker is Dask's to retry)."""
+    from distributed import Client, as_completed as finished
+
+    with Client(address) as client:
+        futures = {client.submit(run_case, c, str(folder), pure=False): c for c in todo}
+        for fut in finished(list(futures)):
+            yield futures[fut], fut.result()
+
+
+def gibson_ashby(rows: list[dict]) -> dict[str, dict[str, float]]:
+    """Per type, the least-squares fit of log(E / E_s) = log C + n log(rho): {type: {C, n, cases}}
+    (types with fewer than two FEA cases are left out)."""
+    import numpy as np
+
+    fits = {}
+    for name in dict.fromkeys(r["type"] for r in rows):
+        pts = [(r["relative_density"], r["e_ratio"]) for r in rows
+               if r["type"] == name and r.get("e_ratio") and r.get("relative_density")]
+        if len(pts) >= 2:
+            rho, e = np.log(np.array(pts)).T
+            n, log_c = np.polyfit(rho, e, 1)
+            fits[name] = {"C": float(np.exp(log_c)), "n": float(n), "cases": len(pts)}
+    return fits
+
+
+def _plot_modulus(rows: list[dict], fits: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(5.2, 4.0), dpi=100)
+    for name in dict.fromkeys(r["type"] for r in rows):
+        pts = sorted((r["relative_density"], r["e_ratio"]) for r in rows
+                     if r["type"] == name and r.get("e_ratio") and r.get("relative_density"))
+        if not pts:
+            continue
+        line = ax.loglog(*zip(*pts), "o", label=name)[0]
+        if name in fits:
+            f = fits[name]
+            rho = np.linspace(pts[0][0], pts[-1][0], 50)
+            ax.loglog(rho, f["C"] * rho ** f["n"], "-", color=line.get_color(),
+                      label=f"{name}: {f['C']:.3g} rho^{f['n']:.2f}")
+    ax.set_xlabel("relative density rho")
+    ax.set_ylabel("E_eff / E_s")
+    ax.set_title("compression FEA, Ti-6Al-4V, Gibson-Ashby fits")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_output(path, "wb") as fh:
+        fig.savefig(fh, format="png")
+    plt.close(fig)
 
 
 def _fmt(v) -> str:
