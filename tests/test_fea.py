@@ -129,3 +129,19 @@ def test_gyroid_2x2x2_matches_calculix():
         export_step(build_brep(spec).occ, Path(tmp) / "g.step", spec.describe())
         r = compress_step(Path(tmp) / "g.step", E_TI, NU_TI, 0.01, size=0.1, order=2, cell_size=1.0)
     assert r.e_ratio == pytest.approx(0.100, rel=0.02)
+
+
+def test_solid_box_gives_the_material_and_its_poisson_contraction(tmp_path):
+    """A plain 1 x 1 x 1 mm block between the plates: E_eff = E_s, and the sides move out by
+    nu * strain * x (uniaxial stress), measured on the written displacement field."""
+    import meshio
+    from build123d import Align, Box
+
+    export_step(Box(1, 1, 1, align=(Align.MIN, Align.MIN, Align.MIN)), tmp_path / "box.step", {"body": "box"})
+    nu = 0.25
+    r = compress_step(tmp_path / "box.step", E_TI, nu, 0.01, size=0.34, order=2, cell_size=1.0, vtu=tmp_path / "b.vtu")
+    assert r.e_ratio == pytest.approx(1.0, rel=1e-6)
+    m = meshio.read(tmp_path / "b.vtu")
+    x, ux = m.points[:, 0], m.point_data["displacement"][:, 0]
+    slope = np.polyfit(x, ux, 1)[0]
+    assert slope == pytest.approx(nu * 0.01, rel=1e-6)
