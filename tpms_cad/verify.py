@@ -12,9 +12,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from OCP.BRep import BRep_Tool
-from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepCheck import BRepCheck_Analyzer
-from OCP.Bnd import Bnd_Box
 from OCP.BRepGProp import BRepGProp
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_Plane
@@ -117,21 +115,22 @@ Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
 def is_cap(face, box: Box | None, tol: float) -> bool:
-    """A planar face lying in one of the box's six planes (without a box: any planar face)."""
+    """A planar face lying in one of the box's six planes (without a box: any planar face).
+
+    Judged on the plane itself (normal along an axis, origin within tol of a box plane), not
+    on the face's bounding box: OCC pads that by an absolute 1e-7 mm, so a flatness test on
+    it wrongly failed the caps of cells below ~0.15 mm."""
     adaptor = BRepAdaptor_Surface(face)
     if adaptor.GetType() != GeomAbs_Plane:
         return False
     if box is None:
         return True
-    bb = Bnd_Box()
-    BRepBndLib.AddOptimal_s(face, bb, False, False)
-    lo, hi = bb.CornerMin(), bb.CornerMax()
-    lo, hi = (lo.X(), lo.Y(), lo.Z()), (hi.X(), hi.Y(), hi.Z())
+    plane = adaptor.Plane()
+    n, o = plane.Axis().Direction(), plane.Location()
+    normal, origin = (n.X(), n.Y(), n.Z()), (o.X(), o.Y(), o.Z())
     for axis in range(3):
-        if hi[axis] - lo[axis] <= 2 * tol:
-            mid = 0.5 * (hi[axis] + lo[axis])
-            if min(abs(mid - box[0][axis]), abs(mid - box[1][axis])) <= 2 * tol:
-                return True
+        if abs(abs(normal[axis]) - 1.0) <= 1e-9:
+            return min(abs(origin[axis] - box[0][axis]), abs(origin[axis] - box[1][axis])) <= 2 * tol
     return False
 
 
