@@ -66,7 +66,10 @@ class Surface:
 
     @cached_property
     def _hessian_fn(self) -> Callable:
-        hess = [[sp.diff(self._sympy, a, b) for b in PHASE_SYMBOLS] for a in PHASE_SYMBOLS]
+        # abs() differentiates to sign() and then to DiracDelta, which numpy cannot evaluate;
+        # it is zero everywhere but on the kink, which is what a sampled Hessian sees
+        hess = [[sp.diff(self._sympy, a, b).replace(sp.DiracDelta, lambda *_: sp.S.Zero)
+                 for b in PHASE_SYMBOLS] for a in PHASE_SYMBOLS]
         return sp.lambdify(PHASE_SYMBOLS, hess, "numpy", cse=True)
 
     def __hash__(self) -> int:
@@ -136,33 +139,47 @@ def get_surface(type_name: str | None = None, equation: str | None = None) -> Su
     """The surface for a type name (case-insensitive, aliases P, G, D, I-WP, F-RD, L) or equation."""
     if equation is not None:
         if type_name not in (None, "custom"):
-            raise InputError("give either --type or --equation, not both")
+            raise InputError("give either type or equation, not both", param="type")
         return custom_surface(equation)
     if type_name is None:
-        raise InputError(f"--type is required (one of {', '.join(SURFACE_NAMES)})")
-    surf = _LOOKUP.get(str(type_name).strip().lower())
+        raise InputError(f"type is required (one of {', '.join(SURFACE_NAMES)})", param="type")
+    surf = _LOOKUP.get(str(type_name).strip().lower()) if isinstance(type_name, str) else None
     if surf is None:
         choices = ", ".join(f"{s.name} ({s.label})" for s in BUILTIN_SURFACES.values())
-        raise InputError(f"unknown --type '{type_name}'; valid types: {choices}")
+        raise InputError(f"unknown type {type_name!r}; valid types: {choices}", param="type")
     return surf
 
 
+def _bad(text: str) -> InputError:
+    return InputError(f"equation {text}", param="equation")
+
+
 def custom_surface(equation: str) -> Surface:
-    """A user surface; refused unless it is 2*pi-periodic in X, Y and Z and finite."""
+    """A user surface; refused unless it is 2*pi-periodic in X, Y and Z, finite, and its
+    derivatives evaluate (all of it now, so no error surfaces deep inside a build)."""
+    if not isinstance(equation, str):
+        raise _bad(f"must be a string such as 'cos(X)+cos(Y)+cos(Z)', got {equation!r}")
     surf = Surface(name="custom", label="custom", expression=equation.strip())
     surf._sympy  # parse now so syntax errors surface before any work
     rng = np.random.default_rng(0)
     pts = rng.uniform(0.0, TWO_PI, size=(64, 3))
-    base = surf.value(pts[:, 0], pts[:, 1], pts[:, 2])
-    if not np.all(np.isfinite(base)):
-        raise InputError("--equation is not finite everywhere in the cell (division by zero or sqrt of a negative?)")
+    try:
+        with np.errstate(all="ignore"):
+            base = surf.value(pts[:, 0], pts[:, 1], pts[:, 2])
+            finite = all(np.all(np.isfinite(a)) for a in (
+                base, surf.gradient(*pts.T), surf.hessian(*pts.T)))
+    except Exception as exc:  # lambdify of a construct numpy lacks, overflow to a Python int...
+        raise _bad(f"cannot be evaluated numerically ({type(exc).__name__})") from None
+    if not finite:
+        raise _bad("is not finite everywhere in the cell (division by zero, overflow or sqrt of a negative?)")
     scale = max(1.0, float(np.max(np.abs(base))))
     for axis in range(3):
         shifted = pts.copy()
         shifted[:, axis] += TWO_PI
-        moved = surf.value(shifted[:, 0], shifted[:, 1], shifted[:, 2])
-        if np.max(np.abs(moved - base)) > 1e-9 * scale:
-            raise InputError(f"--equation must be 2*pi-periodic in X, Y and Z (it is not in {'XYZ'[axis]})")
+        with np.errstate(all="ignore"):
+            moved = surf.value(shifted[:, 0], shifted[:, 1], shifted[:, 2])
+        if not np.max(np.abs(moved - base)) <= 1e-9 * scale:
+            raise _bad(f"must be 2*pi-periodic in X, Y and Z (it is not in {'XYZ'[axis]})")
     if np.ptp(base) < 1e-12:
-        raise InputError("--equation is constant; it defines no surface")
+        raise _bad("is constant; it defines no surface")
     return surf
