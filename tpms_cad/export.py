@@ -33,6 +33,7 @@ from OCP.TopAbs import TopAbs_EDGE
 from OCP.TopoDS import TopoDS_Shape
 
 from . import __version__
+from .errors import ValidationError
 from .fileio import atomic_output
 from .verify import max_tolerance
 
@@ -62,7 +63,7 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
     Interface_Static.SetRVal_s("write.precision.val", model_uncertainty(occ))
     writer = STEPControl_Writer()
     if writer.Transfer(occ, STEPControl_AsIs) != IFSelect_ReturnStatus.IFSelect_RetDone:
-        raise RuntimeError("the shape could not be translated to STEP")
+        raise ValidationError("the shape could not be translated to STEP")
     model = writer.Model()
     title = _ascii(name or "tpms-cad lattice")
     for i in range(1, model.NbEntities() + 1):  # the writer numbers products per session ("name 2")
@@ -83,7 +84,7 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
         header.SetDescription(desc)
     buf = io.BytesIO()
     if writer.WriteStream(buf) != IFSelect_ReturnStatus.IFSelect_RetDone:
-        raise RuntimeError("writing the STEP file failed")
+        raise ValidationError("writing the STEP file failed")
     data = buf.getvalue()
     with atomic_output(path, "wb") as fh:
         fh.write(data)
