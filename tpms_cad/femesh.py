@@ -19,6 +19,7 @@ from typing import Iterator
 
 import numpy as np
 
+from .budget import check_memory, surface_triangles, tet_memory
 from .errors import InputError, ValidationError
 from .fileio import atomic_path
 from .progress import Progress
@@ -86,7 +87,7 @@ def _plate_faces(gmsh, rel_tol: float = 1e-6) -> tuple[list[int], list[int]]:
         return [], []
     zs = [z for z, _ in candidates]
     z_lo, z_hi = min(zs), max(zs)
-    tol = rel_tol * max(1.0, z_hi - z_lo)
+    tol = rel_tol * max(z_hi - z_lo, abs(z_hi), abs(z_lo), 1e-300)  # relative: any cell size
     bottom = [t for z, t in candidates if abs(z - z_lo) <= tol]
     top = [t for z, t in candidates if abs(z - z_hi) <= tol]
     return bottom, top
@@ -115,13 +116,14 @@ def _write_vtu(gmsh, path: str, tet_type: int, sicn: np.ndarray, gamma: np.ndarr
 def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: float | None = None,
              order: int = 1, cell_size: float | None = None, curvature: int = CURVATURE_ELEMENTS,
              min_sicn: float = MIN_SICN,
-             force: bool = False, progress: Progress | None = None) -> VolumeMesh:
+             force: bool = False, memory_force: bool = False, progress: Progress | None = None) -> VolumeMesh:
     """Mesh a STEP solid with tetrahedra and write .msh / .inp / .vtu (atomically).
 
     size defaults to 0.1 x cell_size (from the argument, else the smaller of the box's x and y
     extent); curvature > 0 also refines where the faces bend (that many elements per 2 pi of
     curvature radius), which keeps thin, curved sheets' volume. Raises ValidationError, writing nothing, if an element is inverted or the worst
-    SICN is below min_sicn, unless force."""
+    SICN is below min_sicn, unless force; an InputError before meshing if the estimated
+    memory exceeds what is available, unless memory_force."""
     progress = progress or Progress.quiet()
     out = Path(output)
     if out.suffix.lower() not in MESH_SUFFIXES:
@@ -129,7 +131,9 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
     if order not in GMSH_TET:
         raise InputError(f"--order must be 1 or 2, got {order}")
     if size is not None and not (np.isfinite(size) and size > 0):
-        raise InputError(f"--size must be a positive length in mm, got {size:g}")
+        raise InputError(f"size must be a positive length in mm, got {size:g}", param="size")
+    if cell_size is not None and not (np.isfinite(cell_size) and cell_size > 0):
+        raise InputError(f"cell_size must be a positive length in mm, got {cell_size:g}", param="cell_size")
     times: dict[str, float] = {}
     with _gmsh_session() as gmsh:
         t0 = time.perf_counter()
@@ -145,6 +149,11 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         xmin, ymin, _, xmax, ymax, _ = gmsh.model.getBoundingBox(-1, -1)
         if size is None:
             size = DEFAULT_SIZE_PER_CELL * (cell_size if cell_size else min(xmax - xmin, ymax - ymin))
+        solid = sum(gmsh.model.occ.getMass(3, tag) for tag in volumes)
+        area = sum(gmsh.model.occ.getMass(2, tag) for _, tag in gmsh.model.getEntities(2))
+        what = f"a tet mesh of {solid:.3g} mm^3 at element size {size:.3g} mm"
+        # twice: before the surface mesh (its floor), and on the surface mesh made
+        check_memory(tet_memory(solid, size, surface_triangles(area, size)), what, memory_force)
         bottom, top = _plate_faces(gmsh)
         gmsh.model.addPhysicalGroup(3, volumes, name="lattice")
         if bottom and top:
@@ -163,6 +172,8 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         progress.step(f"gmsh: meshing surfaces (size {size:.3g} mm)")
         with c_stdout_silenced():
             gmsh.model.mesh.generate(2)
+        triangles = sum(len(t) for t in gmsh.model.mesh.getElements(2)[1])
+        check_memory(tet_memory(solid, size, triangles), what, memory_force)
         progress.step("gmsh: meshing the volume")
         with c_stdout_silenced():
             gmsh.model.mesh.generate(3)

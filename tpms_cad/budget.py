@@ -1,0 +1,97 @@
+"""Memory estimates made from the inputs before any work, so a run that cannot fit is refused
+with its estimate and the limit (not killed, or swapping, an hour later).
+
+The coefficients are measured peaks (/usr/bin/time -v, maximum resident set) over the
+benchmark cases in docs/memory.md; each estimate is within 2x of the measured peak there.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .errors import InputError
+from .spec import LatticeSpec
+
+STL_BASE_BYTES = 200e6  # Python, numpy, scikit-image, trimesh loaded
+STL_BYTES_PER_TRIANGLE = 1.1e3  # marching cubes, trimesh's processing and splitting, STL bytes
+BREP_BASE_BYTES = 400e6  # OCC loaded, one cell's skeleton and fits
+BREP_BYTES_PER_CELL = 12e6  # a cell's OCC faces, pcurves, check triangulation, STEP text
+GMSH_BASE_BYTES = 385e6  # gmsh and OCC loaded, the STEP imported
+GMSH_BYTES_PER_TET = 0.8e3  # gmsh's tets with their nodes, qualities, the written file
+GMSH_BYTES_PER_TRIANGLE = 1e3  # the surface mesh the volume is grown from
+TETS_PER_TRIANGLE = 2.5  # thin sheets: the volume mesh is a few layers under the surface mesh
+LIMIT_ENV = "TPMS_CAD_MEMORY_LIMIT"  # bytes; overrides the memory available
+
+
+def memory_limit() -> float:
+    """Bytes a run may use: $TPMS_CAD_MEMORY_LIMIT, else the machine's available memory."""
+    text = os.environ.get(LIMIT_ENV)
+    if text:
+        try:
+            return float(text)
+        except ValueError:
+            raise InputError(f"{LIMIT_ENV} must be a number of bytes, got {text!r}") from None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB"
+
+
+def check_memory(estimate: float, what: str, force: bool = False) -> None:
+    """Refuse (InputError, exit 2) a run whose estimate exceeds the limit, unless force."""
+    limit = memory_limit()
+    if estimate > limit and not force:
+        raise InputError(f"{what} needs about {_gib(estimate)} of memory, more than the {_gib(limit)} available "
+                         f"(set {LIMIT_ENV} or --force to run it anyway)")
+
+
+def _triangles_per_cell(spec: LatticeSpec, resolution: int, probe: int = 16) -> float:
+    """Marching-cubes triangles of one cell at resolution, from a coarse probe: the count
+    scales with the surface area over h^2, so with resolution squared."""
+    from skimage.measure import marching_cubes
+
+    from .mesh import implicit_solid
+
+    g = (np.arange(probe + 1) / probe) * spec.cell_size
+    pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1)
+    phi = implicit_solid(spec, pts)
+    if not (phi.min() < 0 < phi.max()):
+        return 6.0 * 2 * resolution**2  # caps only
+    _, faces, _, _ = marching_cubes(phi, level=0.0)
+    caps = 6.0 * 2 * resolution**2 * spec.volume_fraction  # two triangles per cap square in the solid
+    return len(faces) * (resolution / probe) ** 2 + caps
+
+
+def stl_memory(spec: LatticeSpec, resolution: int) -> float:
+    """Peak bytes of `stl`: the sample grid plus per-triangle costs."""
+    grid = float(np.prod([n * resolution + 3 for n in spec.cells]))
+    triangles = _triangles_per_cell(spec, resolution) * float(np.prod(spec.cells))
+    return STL_BASE_BYTES + 16.0 * grid + STL_BYTES_PER_TRIANGLE * triangles
+
+
+def brep_memory(spec: LatticeSpec) -> float:
+    """Peak bytes of `unitcell` / `lattice`: the cell's fit, then per cell of the lattice."""
+    return BREP_BASE_BYTES + BREP_BYTES_PER_CELL * float(np.prod(spec.cells))
+
+
+def tet_memory(solid_volume: float, size: float, triangles: float) -> float:
+    """Peak bytes of a gmsh tet mesh of solid_volume (mm^3) with largest element size (mm),
+    grown from a surface mesh of `triangles`: a thick solid fills with tets of edge ~size
+    (volume size^3 / (6 sqrt 2)), a thin sheet with a few layers under its surface mesh."""
+    tets = max(TETS_PER_TRIANGLE * triangles, solid_volume / (size**3 / 8.49))
+    return GMSH_BASE_BYTES + GMSH_BYTES_PER_TET * tets + GMSH_BYTES_PER_TRIANGLE * triangles
+
+
+def surface_triangles(area: float, size: float) -> float:
+    """Triangles of edge `size` covering area (mm^2): a floor, before curvature refines them."""
+    return area / (0.433 * size**2)
