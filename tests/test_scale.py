@@ -39,3 +39,11 @@ def test_gyroid_at_the_ends_of_the_scale(cell_size, tmp_path):
 @pytest.mark.parametrize("cell_size", SCALES)
 def test_every_type_at_every_scale(kind, cell_size, tmp_path):
     _built_and_checked(kind, cell_size, tmp_path / "c.step")
+
+
+@pytest.mark.slow
+def test_the_finest_documented_tolerance_builds(tmp_path):
+    """1e-5 x L, the bottom of the documented range (1e-7 and 1e-6 x L are refused up front)."""
+    spec = make_spec("gyroid", porosity=0.7, tolerance=1e-5)
+    result = build_brep(spec)
+    assert result.failures() == [] and result.check.deviation_max <= 1e-5

@@ -8,15 +8,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import re
+import signal
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Callable, Sequence
 
 from . import __version__
 from .errors import InputError, ValidationError
-from .fileio import check_writable
+from .fileio import check_writable, staged_outputs, staged_path
 from .progress import Progress
 from .surfaces import BUILTIN_SURFACES, SURFACE_NAMES
 
@@ -44,7 +48,7 @@ def _add_spec_arguments(p: argparse.ArgumentParser) -> None:
     lv.add_argument("--porosity", type=float,
                     help=f"void fraction, 0..1; the level c is solved for it (default {DEFAULT_POROSITY})")
     lv.add_argument("--level", type=float, help="level constant c instead of --porosity")
-    g.add_argument("--cell-size", type=float, default=1.0, help="cell edge length in mm (default 1)")
+    g.add_argument("--cell-size", type=float, default=1.0, help="cell edge length in mm, 0.001 to 10000 (default 1)")
     g.add_argument("--cells", type=int, nargs="+", default=None, metavar="N",
                    help="cells per axis: N or NX NY NZ (default 1)")
 
@@ -78,6 +82,7 @@ def _say(args: argparse.Namespace, text: str) -> None:
 
 # --- stl ------------------------------------------------------------------------------------
 def _cmd_stl(args: argparse.Namespace) -> int:
+    from .budget import check_memory, stl_memory
     from .mesh import capped_mesh, write_stl
     from .meshopt import optimize_mesh, triangle_quality
 
@@ -89,6 +94,8 @@ def _cmd_stl(args: argparse.Namespace) -> int:
     progress = Progress(False if args.quiet else None)
     t0 = time.perf_counter()
     spec = _spec_from(args)
+    check_memory(stl_memory(spec, args.resolution), f"an STL of {'x'.join(map(str, spec.cells))} cells at "
+                 f"resolution {args.resolution}", args.force)
     result = capped_mesh(spec, args.resolution, keep_fragments=args.keep_fragments, progress=progress)
     mesh = result.mesh
     report = {"spec": spec.describe(), "notes": list(result.notes)}
@@ -110,14 +117,15 @@ def _cmd_stl(args: argparse.Namespace) -> int:
         failed.append("positive volume")
     if failed and not args.force:
         raise ValidationError(f"mesh failed its checks ({', '.join(failed)}); nothing written (--force writes it)")
-    write_stl(mesh, args.output, ascii=args.ascii)
-    report["output"] = args.output
-    if args.preview:
-        from .preview import render_png
+    with staged_outputs():  # the STL and its preview appear together or not at all
+        write_stl(mesh, args.output, ascii=args.ascii)
+        report["output"] = args.output
+        if args.preview:
+            from .preview import render_png
 
-        progress.step(f"rendering {args.preview}")
-        render_png(mesh, args.preview, title=_title(spec))
-        report["preview"] = args.preview
+            progress.step(f"rendering {args.preview}")
+            render_png(mesh, args.preview, title=_title(spec))
+            report["preview"] = args.preview
     if failed:
         report["flagged"] = failed
     if args.json:
@@ -142,6 +150,7 @@ def _cmd_stl(args: argparse.Namespace) -> int:
 # --- unitcell / lattice ------------------------------------------------------------------------
 def _cmd_brep(args: argparse.Namespace) -> int:
     from .api import build_brep
+    from .budget import brep_memory, check_memory
     from .export import export_step
     from .fileio import atomic_output
 
@@ -158,6 +167,7 @@ def _cmd_brep(args: argparse.Namespace) -> int:
     spec = _spec_from(args, default_cells=2 if args.command == "lattice" else 1)
     if args.command == "unitcell" and spec.cells != (1, 1, 1):
         raise InputError("unitcell builds one cell; use 'tpms-cad lattice --cells N' for more")
+    check_memory(brep_memory(spec), f"a B-rep of {'x'.join(map(str, spec.cells))} cells", args.force)
     result = build_brep(spec, keep_fragments=args.keep_fragments, progress=progress)
     report = result.report()
     failed = report["failures"]
@@ -169,24 +179,26 @@ def _cmd_brep(args: argparse.Namespace) -> int:
     if failed:
         params["FLAGGED"] = "; ".join(failed)
     t0 = time.perf_counter()
-    size = export_step(result.occ, args.output, params, name=name)
-    report["seconds"]["step_write"] = time.perf_counter() - t0
-    report["step_bytes"] = size
-    report["output"] = args.output
-    if args.preview:
-        from .preview import render_png, shape_mesh
+    with staged_outputs():  # the STEP, preview, mesh and report appear together or not at all
+        size = export_step(result.occ, args.output, params, name=name)
+        report["seconds"]["step_write"] = time.perf_counter() - t0
+        report["step_bytes"] = size
+        report["output"] = args.output
+        if args.preview:
+            from .preview import render_png, shape_mesh
 
-        progress.step(f"rendering {args.preview}")
-        render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * max(spec.cells)), args.preview,
-                   title=_title(spec))
-        report["preview"] = args.preview
-    if args.mesh:
-        from .femesh import tet_mesh
+            progress.step(f"rendering {args.preview}")
+            render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * max(spec.cells)), args.preview,
+                       title=_title(spec))
+            report["preview"] = args.preview
+        if args.mesh:
+            from .femesh import tet_mesh
 
-        report["mesh"] = tet_mesh(args.output, args.mesh, cell_size=spec.cell_size, progress=progress).as_dict()
-    if args.report:
-        with atomic_output(args.report, "w") as fh:
-            json.dump(report, fh, indent=2)
+            report["mesh"] = tet_mesh(staged_path(args.output), args.mesh, cell_size=spec.cell_size,
+                                      memory_force=args.force, progress=progress).as_dict()
+        if args.report:
+            with atomic_output(args.report, "w") as fh:
+                json.dump(report, fh, indent=2)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -264,18 +276,25 @@ def _print_mesh(m: dict) -> None:
 def _cmd_mesh(args: argparse.Namespace) -> int:
     from .export import read_step_parameters
     from .femesh import MESH_SUFFIXES, tet_mesh
+    from .fileio import require_file
+    from .spec import check_cell_size
 
     check_writable(args.output, MESH_SUFFIXES)
-    if not Path(args.file).is_file():
-        raise InputError(f"no such file '{args.file}'")
+    require_file(args.file)
     if not 0 <= args.curvature <= 100:
         raise InputError(f"--curvature must be from 0 (off) to 100 elements per 2 pi, got {args.curvature}")
     cell_size = args.cell_size
-    if cell_size is None and "cell_size" in (header := read_step_parameters(args.file)):
-        cell_size = float(header["cell_size"])
+    if cell_size is not None:
+        cell_size = check_cell_size(cell_size)
+    elif "cell_size" in (header := read_step_parameters(args.file)):
+        try:
+            cell_size = check_cell_size(float(header["cell_size"]))
+        except (ValueError, InputError):
+            raise InputError(f"the header of '{args.file}' has a bad cell_size={header['cell_size']!r}; "
+                             "give --cell-size or --size") from None
     progress = Progress(False if args.quiet else None)
     result = tet_mesh(args.file, args.output, size=args.size, order=args.order, cell_size=cell_size,
-                      curvature=args.curvature, force=args.force, progress=progress)
+                      curvature=args.curvature, force=args.force, memory_force=args.force, progress=progress)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
     else:
@@ -315,19 +334,28 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 # --- study --------------------------------------------------------------------------------
+MAX_STUDY_CASES = 1000  # each case is a build of seconds to minutes; more is a typo, not a study
+
+
 def _porosities(text: list[str]) -> list[float]:
-    """'0.5:0.9:0.1' (start:stop:step, stop included) or a list of values."""
+    """'0.5:0.9:0.1' (start:stop:step, stop included) or a list of values; the count is
+    checked before any list is made (0.1:0.9:1e-9 would be 8e8 values)."""
     values: list[float] = []
     for item in text:
         if ":" in item:
             parts = item.split(":")
+            if len(parts) not in (2, 3):
+                raise InputError(f"--porosity range must be start:stop or start:stop:step, got '{item}'")
             try:
                 start, stop, step = (float(x) for x in parts) if len(parts) == 3 else (float(parts[0]), float(parts[1]), 0.1)
             except ValueError:
                 raise InputError(f"--porosity range must be start:stop:step, got '{item}'") from None
-            if not step > 0 or stop < start:
+            if not (step > 0 and stop >= start and math.isfinite(stop - start) and math.isfinite(step)):
                 raise InputError(f"--porosity range needs step > 0 and stop >= start, got '{item}'")
             count = int(round((stop - start) / step)) + 1
+            if len(values) + count > MAX_STUDY_CASES:
+                raise InputError(f"--porosity '{item}' gives {count:g} values; a study takes at most "
+                                 f"{MAX_STUDY_CASES} cases")
             values += [round(start + k * step, 10) for k in range(count)]
         else:
             try:
@@ -344,6 +372,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     import os
     import shlex
 
+    from .spec import check_cell_size
     from .study import Case, run_study
     from .surfaces import get_surface
 
@@ -353,13 +382,14 @@ def _cmd_study(args: argparse.Namespace) -> int:
         raise InputError(f"--cells must be from 1 to 4 for a study, got {args.cells}")
     if not 1 <= args.jobs <= 64:
         raise InputError(f"--jobs must be from 1 to 64, got {args.jobs}")
-    if not args.cell_size > 0:
-        raise InputError(f"--cell-size must be > 0 mm, got {args.cell_size:g}")
+    check_cell_size(args.cell_size)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out '{out}' is a file; give a folder")
-    if not os.access(out if out.exists() else (out.parent if str(out.parent) else Path(".")), os.W_OK):
-        raise InputError(f"cannot write into '{out}'")
+    check_writable((out if out.exists() else (out.parent if str(out.parent) else Path("."))) / "study.csv")
+    if len(names) * len(porosities) > MAX_STUDY_CASES:
+        raise InputError(f"{len(names)} types x {len(porosities)} porosities is {len(names) * len(porosities)} "
+                         f"cases; a study takes at most {MAX_STUDY_CASES}")
     cases = [Case(t, p, args.cells, args.cell_size, args.network, args.stl) for t in names for p in porosities]
     progress = Progress(False if args.quiet else None)
     command = "tpms-cad " + " ".join(shlex.quote(a) for a in sys.argv[1:])
@@ -390,11 +420,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         for s in surfaces:
             cals.append(calibrate(s, args.network))
             bar.update()
-    if args.csv:
-        with atomic_output(args.csv, "w") as fh:
-            fh.write(table_csv(cals))
-    if args.plot:
-        plot_curves(cals, args.plot)
+    with staged_outputs():  # the table and the plot appear together or not at all
+        if args.csv:
+            with atomic_output(args.csv, "w") as fh:
+                fh.write(table_csv(cals))
+        if args.plot:
+            plot_curves(cals, args.plot)
     if args.json:
         print(json.dumps([{
             "type": c.surface.name, "network": c.network,
@@ -438,7 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--optimize", action="store_true",
                    help="repair and isotropic remeshing with pymeshlab (the chapter's section 3.6); reports triangle quality")
     p.add_argument("--keep-fragments", action="store_true", help="keep tiny pieces cut off at the cell corners")
-    p.add_argument("--force", action="store_true", help="write even if the mesh fails its checks (flagged)")
+    p.add_argument("--force", action="store_true", help="write even if the mesh fails its checks (flagged); "
+                   "run even if the memory estimate exceeds the memory available")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("-o", "--output", required=True, help="output .stl file")
     p.add_argument("--preview", help="also write a shaded PNG render of the result")
@@ -451,12 +483,14 @@ def build_parser() -> argparse.ArgumentParser:
                            "level surfaces, planar caps on the box, shared edges (no free edges).")
         _add_spec_arguments(p)
         p.add_argument("--tolerance", type=float, default=None,
-                       help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
+                       help="max deviation from the level surfaces in mm: 1e-5 to 0.05 x cell size, at least "
+                       "1e-6 mm (default 0.001 x cell size)")
         p.add_argument("--keep-fragments", action="store_true",
                        help="keep tiny corner pieces as extra solids (default: drop and report)")
         p.add_argument("--report", help="write the measurements as JSON")
         p.add_argument("--json", action="store_true", help="print the report as JSON")
-        p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")
+        p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file); "
+                       "run even if the memory estimate exceeds the memory available")
         p.add_argument("-o", "--output", required=True, help="output .step file")
         p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
         p.add_argument("--preview", help="also write a shaded PNG render of the B-rep")
@@ -494,7 +528,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--curvature", type=int, default=12,
                    help="refine to this many elements per 2 pi of curvature radius (0 = off; default 12)")
     p.add_argument("--cell-size", type=float, default=None, help="cell size in mm, for the default element size")
-    p.add_argument("--force", action="store_true", help="write even if the quality check fails")
+    p.add_argument("--force", action="store_true", help="write even if the quality check fails; run even if "
+                   "the memory estimate exceeds the memory available")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     _add_common(p)
     p.set_defaults(func=_cmd_mesh)
@@ -503,7 +538,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Porosity, solid volume, surface area and S/V, wall thickness, pore size "
                        "(largest inscribed sphere and mean along the void's medial axis), interconnectivity, "
                        "mean and Gaussian curvature, and a verdict against the chapter's bone-ingrowth window "
-                       "(pores 100-700 um, porosity > 50 %%) for the cell size.")
+                       "(pores 100-700 um, porosity > 50 %) for the cell size.")
     _add_spec_arguments(p)
     p.add_argument("--json", action="store_true", help="print as JSON")
     _add_common(p)
@@ -527,7 +562,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_study)
 
     p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
-                       description="The chapter's Table 3.2 for 10-90 %% volume fraction, a polynomial fit c(VF) "
+                       description="The chapter's Table 3.2 for 10-90 % volume fraction, a polynomial fit c(VF) "
                        "with its max error, a CSV and a PNG plot of VF against c (Fig. 3.9).")
     p.add_argument("--type", "-t", nargs="+", help="types (default: iwp diamond primitive gyroid)")
     p.add_argument("--network", default="sheet", choices=["sheet", "solid"])
@@ -542,24 +577,62 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so the same clean-up runs (no temp file left behind)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+def _message(exc: InputError) -> str:
+    """The API's message with its parameter shown as this command's flag (cell_size -> --cell-size)."""
+    text = str(exc)
+    if exc.param:
+        text = re.sub(rf"(?<![\w-]){re.escape(exc.param)}\b", "--" + exc.param.replace("_", "-"), text, count=1)
+    return text
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
+    if not (sys.argv[1:] if argv is None else argv):
+        parser.print_help(sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        parser.print_help()
+        parser.print_help(sys.stderr)
         return 2
     func: Callable[[argparse.Namespace], int] = args.func
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading_main() else None
     try:
-        return func(args)
+        with warnings.catch_warnings():  # numpy's RuntimeWarnings are not messages for the user
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return func(args)
     except InputError as exc:
-        print(f"tpms-cad {args.command}: error: {exc}", file=sys.stderr)
+        print(f"tpms-cad {args.command}: error: {_message(exc)}", file=sys.stderr)
         return 2
     except ValidationError as exc:
         print(f"tpms-cad {args.command}: failed: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("tpms-cad: interrupted; nothing written", file=sys.stderr)
-        return 130
+    except MemoryError:
+        print(f"tpms-cad {args.command}: failed: out of memory; nothing written (a smaller case, or "
+              "see the memory estimate without --force)", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as exc:
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        done = ("; finished cases are kept and a re-run resumes" if args.command == "study" else
+                "; nothing written")
+        print(f"tpms-cad {args.command}: {what}{done}", file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def threading_main() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":

@@ -50,11 +50,11 @@ def check_writable(path: str | os.PathLike, suffixes: tuple[str, ...] | None = N
 
     os.access says yes to /proc and /sys, so a temp file is actually created and removed."""
     p = Path(path)
-    if suffixes and p.suffix.lower() not in suffixes:
-        raise InputError(f"output '{p}' must end in {' or '.join(suffixes)}")
     t = _target(p)
     if t.is_dir():
         raise InputError(f"output '{p}' is a folder; give a file name")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise InputError(f"output '{p}' must end in {' or '.join(suffixes)}")
     folder = _folder(t)
     if not folder.is_dir():
         raise InputError(f"cannot write '{p}': folder '{folder}' does not exist")
@@ -69,6 +69,18 @@ def check_writable(path: str | os.PathLike, suffixes: tuple[str, ...] | None = N
             os.unlink(probe)
     except OSError as exc:
         raise InputError(f"cannot write '{p}': {exc.strerror or exc}") from None
+    return p
+
+
+def require_file(path: str | os.PathLike, what: str = "a STEP file") -> Path:
+    """path as a Path if it is a readable file; else a one-line InputError saying what it is."""
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"'{p}' is a folder; give {what}")
+    if not p.is_file():
+        raise InputError(f"no such file '{p}'")
+    if not os.access(p, os.R_OK):
+        raise InputError(f"cannot read '{p}': permission denied")
     return p
 
 

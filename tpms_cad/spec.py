@@ -7,6 +7,7 @@ same one-line message naming its valid range before any work starts.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 
 from .connectivity import LevelRange
@@ -16,6 +17,12 @@ from .levelset import NETWORKS, solve_level, volume_fraction
 from .surfaces import Surface, get_surface
 
 MAX_CELLS = 50
+# OCC's own precision is an absolute 1e-7 mm: edge tolerances never go below it, so every
+# tolerance must stay well above it; everything else in a build scales with the cell size.
+MIN_CELL_SIZE = 1e-3  # mm: its default tolerance (1e-3 L) is then 10x OCC's precision
+MAX_CELL_SIZE = 1e4  # mm
+MIN_TOLERANCE = 1e-6  # mm
+TOLERANCE_RANGE = (1e-5, 0.05)  # x cell size: finer fits need more poles than a fit may have
 
 
 @dataclass(frozen=True)
@@ -53,13 +60,26 @@ class LatticeSpec:
 
 
 def _finite_number(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number, got {value!r}") from None
+    """value as a float; a string, a bool or anything else is refused (no silent coercion)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{name} must be a number, got {value!r}", param=name)
+    v = float(value)
     if not math.isfinite(v):
-        raise InputError(f"{name} must be a finite number, got {value!r}")
+        raise InputError(f"{name} must be a finite number, got {value!r}", param=name)
     return v
+
+
+def check_cell_size(value: float, name: str = "cell_size") -> float:
+    """The cell size in mm, refused outside the range a build supports."""
+    v = _finite_number(name, value)
+    if not MIN_CELL_SIZE <= v <= MAX_CELL_SIZE:
+        raise InputError(f"{name} must be from {MIN_CELL_SIZE:g} to {MAX_CELL_SIZE:g} mm, got {v:g}", param=name)
+    return v
+
+
+def tolerance_range(cell_size: float) -> tuple[float, float]:
+    """(smallest, largest) tolerance in mm a build can meet for this cell size."""
+    return max(TOLERANCE_RANGE[0] * cell_size, MIN_TOLERANCE), TOLERANCE_RANGE[1] * cell_size
 
 
 def porosity_range(surface: Surface, network: str) -> tuple[float, float]:
@@ -72,21 +92,34 @@ def porosity_range(surface: Surface, network: str) -> tuple[float, float]:
 
 def level_range(surface: Surface, network: str) -> LevelRange:
     if network not in NETWORKS:
-        raise InputError(f"unknown --network '{network}'; valid: {', '.join(NETWORKS)}")
+        raise InputError(f"unknown network {network!r}; valid: {', '.join(NETWORKS)}", param="network")
     return _level_range(surface, network)
 
 
 def _cells(cells: int | tuple[int, ...] | list[int]) -> tuple[int, int, int]:
-    values = [cells] if isinstance(cells, (int, float, str)) else list(cells)
+    if isinstance(cells, (str, bytes)):
+        raise InputError(f"cells must be whole numbers from 1 to {MAX_CELLS}, got {cells!r}", param="cells")
+    values = [cells] if isinstance(cells, numbers.Real) else list(cells)
     if len(values) not in (1, 3):
-        raise InputError(f"--cells takes one number or three (nx ny nz), got {len(values)}")
+        raise InputError(f"cells takes one number or three (nx ny nz), got {len(values)}", param="cells")
     out = []
     for v in values:
-        f = _finite_number("--cells", v)
+        f = _finite_number("cells", v)
         if f != int(f) or not 1 <= f <= MAX_CELLS:
-            raise InputError(f"--cells must be whole numbers from 1 to {MAX_CELLS}, got {v!r}")
+            raise InputError(f"cells must be whole numbers from 1 to {MAX_CELLS}, got {v!r}", param="cells")
         out.append(int(f))
     return tuple(out * 3 if len(out) == 1 else out)  # type: ignore[return-value]
+
+
+def _no_valid_range(surface: Surface, network: str) -> InputError:
+    """Why a surface has no usable level at all (rather than an empty 'a < porosity < a')."""
+    from .expression import PHASE_SYMBOLS
+
+    unused = [str(s) for s in PHASE_SYMBOLS if s not in surface._sympy.free_symbols]
+    why = (f"it does not depend on {', '.join(unused)}" if unused else
+           "at no level are the solid and its pores each one piece through x, y and z")
+    return InputError(f"the {surface.name} surface has no usable {network} network: {why}",
+                      param="equation" if surface.name == "custom" else "type")
 
 
 def make_spec(
@@ -104,37 +137,35 @@ def make_spec(
     surface = get_surface(type, equation)
     network = str(network).lower()
     rng = level_range(surface, network)
-    cell_size = _finite_number("--cell-size", cell_size)
-    if cell_size <= 0 or cell_size > 1e4:
-        raise InputError(f"--cell-size must be > 0 and <= 10000 mm, got {cell_size:g}")
+    if not rng.low < rng.high:
+        raise _no_valid_range(surface, network)
+    cell_size = check_cell_size(cell_size)
     cell_tuple = _cells(cells)
     if tolerance is None:
         tolerance = 1e-3 * cell_size
-    tolerance = _finite_number("--tolerance", tolerance)
-    if not 1e-7 * cell_size <= tolerance <= 0.05 * cell_size:
+    tolerance = _finite_number("tolerance", tolerance)
+    t_lo, t_hi = tolerance_range(cell_size)
+    if not t_lo <= tolerance <= t_hi:
         raise InputError(
-            f"--tolerance must be from {1e-7 * cell_size:g} to {0.05 * cell_size:g} mm "
-            f"(1e-7 to 0.05 x cell size), got {tolerance:g}"
-        )
+            f"tolerance must be from {t_lo:g} to {t_hi:g} mm ({TOLERANCE_RANGE[0]:g} to {TOLERANCE_RANGE[1]:g} "
+            f"x cell size, at least {MIN_TOLERANCE:g} mm), got {tolerance:g}", param="tolerance")
     if (porosity is None) == (level is None):
-        raise InputError("give exactly one of --porosity and --level")
+        raise InputError("give exactly one of porosity and level", param="porosity")
     what = f"{network} {surface.name}"
     if level is not None:
-        c = _finite_number("--level", level)
+        c = _finite_number("level", level)
         if not rng.low < c < rng.high:
             raise InputError(
-                f"--level {c:g} is outside the range where the {what} is one piece with open pores: "
-                f"{rng.low:.4f} < level < {rng.high:.4f}"
-            )
+                f"level {c:g} is outside the range where the {what} is one piece with open pores: "
+                f"{rng.low:.4f} < level < {rng.high:.4f}", param="level")
         vf = volume_fraction(surface, c, network)
     else:
-        p = _finite_number("--porosity", porosity)
+        p = _finite_number("porosity", porosity)
         lo, hi = porosity_range(surface, network)
         if not lo < p < hi:
             raise InputError(
-                f"--porosity {p:g} is outside the range where the {what} is one piece with open pores: "
-                f"{lo:.4f} < porosity < {hi:.4f}"
-            )
+                f"porosity {p:g} is outside the range where the {what} is one piece with open pores: "
+                f"{lo:.4f} < porosity < {hi:.4f}", param="porosity")
         vf = 1.0 - p
         c = solve_level(surface, vf, network, (rng.low, rng.high))
     return LatticeSpec(surface, network, float(c), float(vf), cell_size, cell_tuple, float(tolerance))

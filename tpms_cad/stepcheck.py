@@ -16,8 +16,10 @@ from OCP.STEPControl import STEPControl_Reader
 
 from .errors import InputError
 from .export import read_step_parameters
+from .fileio import require_file
 from .quiet import c_stdout_silenced
 from .spec import LatticeSpec, make_spec
+from .surfaces import SURFACE_NAMES
 from .verify import Box, BrepCheck, bounding_box, check_brep, judge
 
 
@@ -54,9 +56,7 @@ class StepCheck:
 
 def read_step(path: str | os.PathLike):
     """The shape in a STEP file (TopoDS_Shape); a one-line InputError if it cannot be read."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"no such file '{p}'")
+    p = require_file(path)
     reader = STEPControl_Reader()
     with c_stdout_silenced():  # OCCT prints a bad file's syntax errors; ours is the one line
         status = reader.ReadFile(str(p))
@@ -69,24 +69,44 @@ def read_step(path: str | os.PathLike):
     return shape
 
 
+def _header_number(path, header: dict, key: str, convert=float):
+    try:
+        return convert(header[key])
+    except (TypeError, ValueError):
+        raise InputError(f"'{path}' has a tpms-cad header with a bad {key}={header[key]!r}; "
+                         f"give --{key.replace('_', '-')} yourself") from None
+
+
 def header_spec_arguments(path: str | os.PathLike) -> dict:
-    """make_spec arguments recorded in a tpms-cad STEP header (empty for other files)."""
+    """make_spec arguments recorded in a tpms-cad STEP header (empty for other files).
+
+    A header is the file's claim, not the user's input: a tampered value gets a message that
+    names the file, and the equation goes through the same bounded parser as --equation."""
     h = read_step_parameters(path)
     if "surface" not in h or "level" not in h:
         return {}
-    cells = tuple(int(v) for v in h.get("cells", "[1, 1, 1]").strip("[]").split(","))
-    shape = {"equation": h["equation"]} if h["surface"] == "custom" else {"type": h["surface"]}
+    cells = _header_number(path, {"cells": h.get("cells", "[1, 1, 1]").strip("[] ")}, "cells",
+                           lambda v: tuple(int(c) for c in v.split(",")))
+    if h["surface"] == "custom":
+        if "equation" not in h:
+            raise InputError(f"'{path}' has a tpms-cad header for a custom surface without its equation=")
+        shape = {"equation": h["equation"]}
+    elif h["surface"].lower() in SURFACE_NAMES:
+        shape = {"type": h["surface"]}
+    else:
+        raise InputError(f"'{path}' has a tpms-cad header naming an unknown surface type {h['surface']!r}; "
+                         f"give --type ({', '.join(SURFACE_NAMES)}) or --equation")
     return {
         **shape, "network": h.get("network", "sheet"),
-        "level": float(h["level"]), "cell_size": float(h.get("cell_size", 1.0)), "cells": cells,
-        "tolerance": float(h["tolerance"]) if "tolerance" in h else None,
+        "level": _header_number(path, h, "level"),
+        "cell_size": _header_number(path, h, "cell_size") if "cell_size" in h else 1.0, "cells": cells,
+        "tolerance": _header_number(path, h, "tolerance") if "tolerance" in h else None,
     }
 
 
 def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
     """The spec to check against: what the user gave, the rest from the file's header."""
-    if not Path(path).is_file():
-        raise InputError(f"no such file '{path}'")
+    require_file(path)
     args = {k: v for k, v in given.items() if v is not None}
     header = header_spec_arguments(path)
     if "porosity" in args:
@@ -100,7 +120,12 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
                          "--porosity or --level (and --cell-size, --cells)")
     if "porosity" not in merged and "level" not in merged:
         raise InputError("say what the file should be: --porosity or --level")
-    return make_spec(merged.pop("type", None), **merged)
+    try:
+        return make_spec(merged.pop("type", None), **merged)
+    except InputError as exc:
+        if exc.param in args or exc.param not in header:
+            raise
+        raise InputError(f"the header of '{path}' is not a valid lattice: {exc}") from None
 
 
 def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:

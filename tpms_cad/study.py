@@ -85,9 +85,12 @@ def run_case(case: Case, out: str) -> dict:
 def _done(case: Case, out: Path) -> dict | None:
     """The finished record of a case whose files are all there, else None."""
     rec_path = out / f"{case.stem}.json"
-    if not rec_path.exists():
+    try:
+        record = json.loads(rec_path.read_text())
+    except (OSError, ValueError):  # missing, unreadable, truncated or edited: redo the case
         return None
-    record = json.loads(rec_path.read_text())
+    if not isinstance(record, dict):
+        return None
     wanted = [".step", ".png"] + ([".stl"] if case.stl else [])
     if record.get("status") != "ok" or not all((out / f"{case.stem}{ext}").exists() for ext in wanted):
         return None

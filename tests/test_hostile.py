@@ -1,0 +1,221 @@
+"""Issue 14: hostile input gets a one-line error naming the valid range, up front, within
+seconds; nothing hangs, nothing prints a traceback; the Python API has its own words.
+
+Most run the command line in-process (cli.main); a subprocess only where stdout/stderr of
+the whole process or the exit path is what is tested."""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tpms_cad
+import tpms_cad.femesh  # noqa: F401  loaded once here, not in every forked child
+import tpms_cad.mesh  # noqa: F401
+import tpms_cad.stepcheck  # noqa: F401
+from tpms_cad import cli
+from tpms_cad.errors import InputError, ValidationError
+from tpms_cad.expression import parse_equation
+from tpms_cad.spec import make_spec
+from tpms_cad.surfaces import custom_surface
+
+from bounded import within
+
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "gyroid_p70_cell.step"
+EXE = [sys.executable, "-m", "tpms_cad.cli"]
+
+
+def one_line(capsys, rc_expected, argv, seconds=5.0):
+    """Run argv in a forked child within a time bound; assert the exit status and one stderr line."""
+    rc = within(seconds, cli.main, argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == rc_expected, err
+    assert err.count("\n") == 0 and "Traceback" not in err, err
+    return err
+
+
+# --- item 3: equations that made sympy compute for hours ------------------------------------
+@pytest.mark.parametrize("text,message", [
+    ("9**9**9+cos(X)", "exponent 387420489 is too large"),
+    ("cos(X)+2**(-99999999)", "too large"),
+    ("cos(X)**1000000", "exponent 1000000 is too large"),  # item 9: was called "constant"
+    ("((100**100)**100)**100*cos(X)", "too large a number"),
+    ("-" * 1990 + "cos(X)", "nested too deeply"),  # item 4: RecursionError
+    ("cos(X)/0", "divides by zero"),  # item 4: KeyError ComplexInfinity
+    ("(-1)**0.5*cos(X)+cos(Y)", "not real"),
+])
+def test_hostile_equations_are_refused_quickly(text, message):
+    with pytest.raises(InputError, match=message):
+        within(1.0, custom_surface, text)
+
+
+def test_a_step_header_equation_cannot_hang_check(tmp_path, capsys):
+    text = SAMPLE.read_text().replace("'surface=gyroid'", "'surface=custom'").replace(
+        "'equation=sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)'", "'equation=9**9**9+cos(X)'")
+    bad = tmp_path / "hang.step"
+    bad.write_text(text)
+    err = one_line(capsys, 2, ["check", str(bad), "-q"], seconds=3)
+    assert "header of" in err and "exponent" in err
+
+
+# --- item 4: tracebacks where a one-line error is promised ----------------------------------
+def test_abs_is_a_documented_function_and_has_a_hessian():
+    s = custom_surface("abs(cos(X))+cos(Y)+cos(Z)")  # NameError DiracDelta on 922faf6
+    pts = np.random.default_rng(1).uniform(0, 6, (10, 3))
+    assert np.all(np.isfinite(s.hessian(*pts.T)))
+
+
+@pytest.mark.parametrize("old,new,message", [
+    ("'level=0.4639147142'", "'level=abc'", "bad level='abc'"),
+    ("'cells=[1, 1, 1]'", "'cells=[x]'", "bad cells="),
+    ("'surface=gyroid'", "'surface=evil'", "unknown surface type 'evil'"),  # item 9: not "--type 'evil'"
+    ("'cell_size=1'", "'cell_size=1e99'", "header of"),
+])
+def test_a_tampered_header_is_one_line_naming_the_file(old, new, message, tmp_path, capsys):
+    bad = tmp_path / "tampered.step"
+    bad.write_text(SAMPLE.read_text().replace(old, new))
+    err = one_line(capsys, 2, ["check", str(bad), "-q"])
+    assert message in err and str(bad) in err and "--type 'evil'" not in err
+
+
+@pytest.mark.parametrize("value", ["-1", "0", "nan", "inf"])
+def test_mesh_cell_size_is_checked(value, tmp_path, capsys):
+    """-1: a gmsh exception; nan: ran with 'size nan mm'; 0: silently ignored (922faf6)."""
+    err = one_line(capsys, 2, ["mesh", str(SAMPLE), "--cell-size", value, "-o", str(tmp_path / "m.msh"), "-q"])
+    assert "--cell-size must be" in err and list(tmp_path.iterdir()) == []
+
+
+def test_a_truncated_case_record_is_redone_not_fatal(tmp_path):
+    from tpms_cad.study import Case, _done
+
+    case = Case("gyroid", 0.7, 1, 1.0, "sheet", False)
+    for stem_ext in (".step", ".png"):
+        (tmp_path / f"{case.stem}{stem_ext}").write_text("x")
+    (tmp_path / f"{case.stem}.json").write_text('{"type": "gyroid", "status": "o')  # killed mid-write
+    assert _done(case, tmp_path) is None  # JSONDecodeError aborted the study on 922faf6
+    (tmp_path / f"{case.stem}.json").write_text(json.dumps({"status": "ok"}))
+    assert _done(case, tmp_path) == {"status": "ok"}
+
+
+# --- items 2 and 8: ranges refused up front, not after the work ------------------------------
+@pytest.mark.parametrize("cell_size", ["1e-9", "1e9", "1e-4"])
+def test_cell_sizes_outside_the_supported_range_are_refused_up_front(cell_size, tmp_path, capsys):
+    err = one_line(capsys, 2, ["unitcell", "-t", "G", "--porosity", "0.7", "--cell-size", cell_size,
+                               "-o", str(tmp_path / "x.step"), "-q"], seconds=3)
+    assert "--cell-size must be from 0.001 to 10000 mm" in err
+
+
+@pytest.mark.parametrize("tolerance", ["1e-7", "1e-6"])
+def test_tolerances_no_build_can_meet_are_refused_up_front(tolerance, tmp_path, capsys):
+    """Inside the documented range on 922faf6, they failed after 22 s of work."""
+    err = one_line(capsys, 2, ["unitcell", "-t", "G", "--porosity", "0.7", "--tolerance", tolerance,
+                               "-o", str(tmp_path / "x.step"), "-q"], seconds=3)
+    assert "--tolerance must be from 1e-05 to 0.05 mm" in err
+
+
+def test_help_documents_the_ranges(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["unitcell", "-h"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "1e-5 to 0.05 x cell size" in out and "0.001 to 10000" in out
+
+
+# --- item 5: memory estimated before the work ----------------------------------------------
+@pytest.mark.parametrize("argv", [
+    ["stl", "-t", "G", "--porosity", "0.7", "--cells", "50", "-o", "{}/x.stl"],  # MemoryError, 103 GiB
+    ["stl", "-t", "G", "--porosity", "0.7", "--cells", "20", "-o", "{}/x.stl"],
+    ["lattice", "-t", "G", "--porosity", "0.7", "--cells", "50", "-o", "{}/x.step"],
+    ["mesh", str(SAMPLE), "--size", "1e-4", "-o", "{}/x.msh"],
+])
+def test_runs_that_cannot_fit_in_memory_are_refused_with_the_estimate(argv, tmp_path, capsys):
+    err = one_line(capsys, 2, [a.format(tmp_path) for a in argv] + ["-q"], seconds=8)
+    assert "needs about" in err and "GiB available" in err and "--force" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_force_runs_past_the_memory_limit(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("TPMS_CAD_MEMORY_LIMIT", "1e6")
+    argv = ["stl", "-t", "P", "--porosity", "0.7", "--resolution", "12", "-o", str(tmp_path / "x.stl"), "-q"]
+    assert "needs about" in one_line(capsys, 2, argv)
+    assert cli.main([*argv, "--force"]) == 0 and (tmp_path / "x.stl").stat().st_size > 1000
+
+
+def test_study_refuses_a_range_of_a_billion_cases_before_making_it(tmp_path, capsys):
+    err = one_line(capsys, 2, ["study", "--porosity", "0.1:0.9:1e-9", "--out", str(tmp_path / "s")], seconds=2)
+    assert "gives 8e+08 values" in err and "at most 1000" in err
+
+
+# --- item 9: messages ----------------------------------------------------------------------
+@pytest.mark.parametrize("equation,message", [
+    ("cos(X)+cos(Y)", "does not depend on Z"),
+    ("sqrt(2+cos(X))", "does not depend on Y, Z"),
+])
+def test_an_equation_without_a_usable_network_says_why(equation, message):
+    with pytest.raises(InputError, match=f"no usable sheet network: it {message}"):
+        make_spec(equation=equation, porosity=0.5)
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["check", "{}"], "is a folder; give a STEP file"),
+    (["study", "--porosity", "0.5:0.9:0.1:3", "--out", "{}/s"], "start:stop or start:stop:step"),
+    (["study", "--cell-size", "inf", "--out", "{}/s"], "--cell-size must be a finite number"),
+    (["study", "--cell-size", "0", "--out", "{}/s"], "--cell-size must be from"),
+])
+def test_messages(argv, message, tmp_path, capsys):
+    assert message in one_line(capsys, 2, [a.format(tmp_path) for a in argv])
+
+
+@pytest.mark.parametrize("command", ["calibrate", "report"])
+def test_help_has_no_literal_double_percent(command, capsys):
+    with pytest.raises(SystemExit):
+        cli.main([command, "-h"])
+    out = capsys.readouterr().out
+    assert "%%" not in out and " %" in out
+
+
+def test_no_arguments_prints_help_on_stderr_exit_2():
+    r = subprocess.run(EXE, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == "" and "usage: tpms-cad" in r.stderr
+
+
+def test_no_runtime_warning_before_the_error(tmp_path):
+    r = subprocess.run([*EXE, "stl", "--equation", "sqrt(cos(X))+cos(Y)+cos(Z)", "--porosity", "0.5",
+                        "-o", str(tmp_path / "x.stl")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "RuntimeWarning" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "not finite" in r.stderr
+
+
+# --- item 11: the Python API --------------------------------------------------------------
+def test_the_errors_are_exported_and_listed():
+    assert tpms_cad.InputError is InputError and tpms_cad.ValidationError is ValidationError
+    assert {"InputError", "ValidationError", "OutputError", "unit_cell", "lattice", "make_spec"} <= set(dir(tpms_cad))
+    assert set(tpms_cad.__all__) <= set(dir(tpms_cad))
+    import pydoc
+
+    assert "unit_cell" in pydoc.render_doc(tpms_cad) and "InputError" in pydoc.render_doc(tpms_cad)
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(porosity=1.5), r"^porosity 1.5 is outside"),
+    (dict(porosity=0.7, cell_size=0), r"^cell_size must be from"),
+    (dict(porosity=0.7, tolerance=1.0), r"^tolerance must be from"),
+    (dict(porosity=0.7, cells=True), r"^cells must be a number, got True"),
+    (dict(porosity=0.7, cell_size="1"), r"^cell_size must be a number, got '1'"),
+    (dict(porosity="0.7"), r"^porosity must be a number"),
+    (dict(porosity=0.7, cells="2"), r"^cells must be whole numbers"),
+])
+def test_api_messages_name_parameters_not_flags(kwargs, message):
+    with pytest.raises(InputError, match=message) as info:
+        make_spec("gyroid", **kwargs)
+    assert "--" not in str(info.value)
+
+
+def test_api_equation_must_be_a_string():
+    with pytest.raises(InputError, match="equation must be a string"):  # AttributeError on 922faf6
+        tpms_cad.unit_cell(None, equation=123, porosity=0.5)
+    with pytest.raises(InputError, match="^unknown type 123"):
+        make_spec(123, porosity=0.5)
