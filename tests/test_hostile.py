@@ -219,3 +219,26 @@ def test_api_equation_must_be_a_string():
         tpms_cad.unit_cell(None, equation=123, porosity=0.5)
     with pytest.raises(InputError, match="^unknown type 123"):
         make_spec(123, porosity=0.5)
+
+
+MEASURED = [  # other cases than the ones in docs/memory.md; the estimate must stay within 2x
+    (["stl", "-t", "D", "--porosity", "0.6", "--cells", "2", "--resolution", "48", "-o", "{}/x.stl"],
+     "stl_memory", dict(type="diamond", porosity=0.6, cells=2), (48,)),
+    (["lattice", "-t", "P", "--porosity", "0.6", "--cells", "2", "-o", "{}/x.step"],
+     "brep_memory", dict(type="primitive", porosity=0.6, cells=2), ()),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv,model,spec,extra", MEASURED)
+def test_the_memory_estimate_is_within_2x_of_the_measured_peak(argv, model, spec, extra, tmp_path):
+    from tpms_cad import budget
+
+    estimate = getattr(budget, model)(make_spec(**spec), *extra)
+    probe = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, capture_output=True); "
+             "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024)")
+    r = subprocess.run([sys.executable, "-c", probe, *EXE, *[a.format(tmp_path) for a in argv], "-q"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    peak = float(r.stdout.strip())
+    assert 0.5 < estimate / peak < 2.0, (estimate, peak)
