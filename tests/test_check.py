@@ -134,3 +134,18 @@ def test_a_file_that_is_not_step_gets_our_one_line_and_nothing_else(tmp_path):
     assert r.returncode == 2 and "is not a readable STEP file" in r.stderr
     assert r.stdout == ""  # OCCT's own parse errors are kept off stdout
     assert r.stderr.strip().count("\n") == 0
+
+
+def test_api_messages_about_a_foreign_file_name_no_cli_flags(tmp_path):
+    from build123d import Box
+
+    from tpms_cad.errors import InputError
+    from tpms_cad.stepcheck import spec_for_file
+
+    export_step(Box(1, 1, 1), tmp_path / "box.step", {"body": "box"})
+    with pytest.raises(InputError) as got:
+        spec_for_file(tmp_path / "box.step")
+    assert "no tpms-cad header" in str(got.value) and "--" not in str(got.value)
+    with pytest.raises(InputError) as got:
+        spec_for_file(tmp_path / "box.step", type="gyroid")
+    assert "porosity or level" in str(got.value) and "--" not in str(got.value)

@@ -73,7 +73,7 @@ def _header_number(path, header: dict, key: str, convert=float):
         return convert(header[key])
     except (TypeError, ValueError):
         raise InputError(f"'{path}' has a tpms-cad header with a bad {key}={header[key]!r}; "
-                         f"give --{key.replace('_', '-')} yourself") from None
+                         f"give the {key.replace('_', ' ')} yourself") from None
 
 
 def header_spec_arguments(path: str | os.PathLike) -> dict:
@@ -94,7 +94,7 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
         shape = {"type": h["surface"]}
     else:
         raise InputError(f"'{path}' has a tpms-cad header naming an unknown surface type {h['surface']!r}; "
-                         f"give --type ({', '.join(SURFACE_NAMES)}) or --equation")
+                         f"give the type ({', '.join(SURFACE_NAMES)}) or an equation")
     return {
         **shape, "network": h.get("network", "sheet"),
         "level": _header_number(path, h, "level"),
@@ -115,10 +115,10 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
         header.pop("equation", None)
     merged = {**header, **args}
     if "type" not in merged and "equation" not in merged:
-        raise InputError(f"'{path}' has no tpms-cad header; say what it should be: --type and "
-                         "--porosity or --level (and --cell-size, --cells)")
+        raise InputError(f"'{path}' has no tpms-cad header; say what it should be: the type (or an "
+                         "equation) and the porosity or level (and the cell size and cells)")
     if "porosity" not in merged and "level" not in merged:
-        raise InputError("say what the file should be: --porosity or --level")
+        raise InputError("say what the file should be: its porosity or level")
     try:
         return make_spec(merged.pop("type", None), **merged)
     except InputError as exc:
