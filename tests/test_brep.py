@@ -1,8 +1,8 @@
 """B-rep solids: valid, closed, the right volume, on the level sets, re-readable, reproducible.
 
 The default run covers the chapter's grid as unit cells (P, G, D, I-WP x porosity 0.5 / 0.7 /
-0.9) and 2x2x2 lattices of every type (G 0.7, P 0.5, D 0.9, I-WP 0.9 as 2x2x1). The other
-2x2x2 cases are marked slow (`pytest -m slow`, ~5 min); scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
+0.9) and two lattices (G 0.7 2x2x2, I-WP 0.9 2x2x1). The other 2x2x2 cases (P 0.5 and D 0.9
+among them) and the diamond at tolerance 1e-4 / 1e-5 L are marked slow (`pytest -m slow`, ~5 min); scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
 at porosity 0.5-0.9 and tet-meshes it (docs/meshing.md).
 """
 
@@ -14,8 +14,8 @@ from tpms_cad.export import read_step_parameters
 from tpms_cad.verify import check_brep, volume
 
 GRID = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0.5, 0.7, 0.9) for n in (1, 2)]
-FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2), ("primitive", 0.5, 2), ("diamond", 0.9, 2),
-                                                  ("iwp", 0.9, (2, 2, 1))]
+# the default run: every cell of the grid and two lattices (the others of the grid are slow)
+FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2), ("iwp", 0.9, (2, 2, 1))]
 SLOW = [case for case in GRID if case not in FAST]
 
 
@@ -59,8 +59,10 @@ def test_brep_chapter_grid(name, porosity, cells, tmp_path):
     _check_case(name, porosity, cells, tmp_path)
 
 
-@pytest.mark.parametrize("name,share", [("gyroid", 1e-2), ("diamond", 1e-2), ("gyroid", 1e-5), ("diamond", 1e-5),
-                                        ("diamond", 1e-4)])  # 1e-4: a pcurve gap once peaked between samples
+@pytest.mark.parametrize("name,share", [("gyroid", 1e-2), ("diamond", 1e-2), ("gyroid", 1e-5),
+                                        pytest.param("diamond", 1e-5, marks=pytest.mark.slow),
+                                        # 1e-4: a pcurve gap once peaked between samples
+                                        pytest.param("diamond", 1e-4, marks=pytest.mark.slow)])
 def test_tolerance_drives_the_fit(name, share, tmp_path):
     """A loose tolerance still gives a valid solid within it (VF within 0.001), a tight one works too."""
     result = _check_case(name, 0.7, 1, tmp_path, tolerance=share)

@@ -54,7 +54,7 @@ def gyroid_mesh(tmp_path_factory):
     folder = tmp_path_factory.mktemp("gyroid")
     spec = make_spec("gyroid", porosity=0.7)
     export_step(build_brep(spec).occ, folder / "g.step", spec.describe())
-    tet_mesh(folder / "g.step", folder / "g.msh", order=2, cell_size=1.0)
+    tet_mesh(folder / "g.step", folder / "g.msh", size=0.15, order=2, cell_size=1.0)
     return _read_tets(folder / "g.msh", 2)
 
 

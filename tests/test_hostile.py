@@ -16,6 +16,7 @@ import tpms_cad
 import tpms_cad.femesh  # noqa: F401  loaded once here, not in every forked child
 import tpms_cad.mesh  # noqa: F401
 import tpms_cad.stepcheck  # noqa: F401
+import tpms_cad.expression  # noqa: F401  sympy loaded here, not in every forked child (1 s bounds)
 from tpms_cad import cli
 from tpms_cad.errors import InputError, ValidationError
 from tpms_cad.spec import make_spec

@@ -41,6 +41,7 @@ def test_gauss_bonnet_per_cell(name, chi):
     assert m.gaussian_curvature_mean * area_one_surface == pytest.approx(2 * math.pi * chi, rel=0.01)
 
 
+@pytest.mark.slow  # 34 s: the default suite must stay under 12 min on CI
 def test_thin_p_sheet_walls_by_hand():
     """A sheet -c <= F <= c of small c is 2c/|grad F| thick along the normal. On F = 0 of the P
     surface |grad F| runs from 1 (at e.g. (pi/2, 0, pi)) to sqrt(3) (at (pi/2, pi/2, pi/2)),
