@@ -109,3 +109,13 @@ def test_a_deck_must_be_an_inp(prism_deck, tmp_path):
     out = subprocess.run([sys.executable, "-m", "tpms_cad.cli", "mesh", str(step), "-o", str(tmp_path / "x.msh"),
                           "--deck", "compression"], capture_output=True, text=True)
     assert out.returncode == 2 and "Abaqus .inp" in out.stderr and not (tmp_path / "x.msh").exists()
+
+
+def test_a_body_without_plates_gets_no_deck():
+    from tpms_cad.deck import rewrite
+    from tpms_cad.errors import ValidationError
+
+    mesh = "*NODE\n1, 0, 0, 0\n*ELEMENT, type=C3D4, ELSET=Volume1\n1, 1, 1, 1, 1\n"
+    with pytest.raises(ValidationError, match="no planar faces on its bottom and top"):
+        rewrite(mesh, {}, TI)
+    assert rewrite(mesh, {"surface": "x"}, None).startswith("*HEADING\ntpms-cad")  # a plain .inp is fine

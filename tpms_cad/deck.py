@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import __version__
+from .errors import ValidationError
 
 # keyword -> parameters it may carry, all in the common Abaqus / CalculiX subset
 KEYWORDS: dict[str, set[str]] = {
@@ -92,6 +93,10 @@ def _block(text: str, header: str) -> str:
 
 
 def _compression_lines(body: str, load: Compression) -> str:
+    if not re.search(r"^\*NSET,\s*NSET=bottom", body, flags=re.M | re.I) or \
+            not re.search(r"^\*NSET,\s*NSET=top", body, flags=re.M | re.I):
+        raise ValidationError("the body has no planar faces on its bottom and top planes (z = min, max) "
+                              "to press between; a compression deck needs them")
     nodes = np.array([[float(v) for v in line.split(",")[:4]] for line in _block(body, r"\*NODE").splitlines()
                       if line.strip()])
     ids = {int(i): k for k, i in enumerate(nodes[:, 0])}
