@@ -262,3 +262,29 @@ def test_curves_that_meet_only_each_other_are_one_edge():
     assert joinable == 0
     assert edges <= 640  # 900 before the joins
     assert result.check.valid and result.check.free_edges == 0
+
+
+def test_fit_pool_workers_ignore_the_clis_sigterm_handler():
+    """The CLI raises on SIGTERM (like Ctrl-C); forked fit workers inherited that, so the pool's
+    terminate() made them raise inside its queue locks: tracebacks on stderr, and now and then
+    a worker that never exited and a command that hung (once in ~40 benchmark runs)."""
+    import subprocess
+    import sys
+
+    code = """
+import os, signal
+import numpy as np
+from tpms_cad.brep import pool
+def raise_on_term(signum, frame):
+    raise KeyboardInterrupt
+signal.signal(signal.SIGTERM, raise_on_term)
+os.environ["TPMS_CAD_WORKERS"] = "2"
+def task(i):
+    a = np.random.default_rng(i).normal(size=(40, 40))
+    return float(np.linalg.eigvalsh(a @ a.T).max())
+for _ in range(25):
+    assert len(list(pool.ordered_map(task, 2 * pool.MIN_ITEMS_PER_WORKER))) == 2 * pool.MIN_ITEMS_PER_WORKER
+print("done")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "done" and "Traceback" not in out.stderr, out.stderr[-2000:]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from typing import Callable, Iterator, TypeVar
 
 R = TypeVar("R")
@@ -31,6 +32,15 @@ def worker_count(items: int) -> int:
     return max(1, min(cores, items // MIN_ITEMS_PER_WORKER))
 
 
+def _worker_signals() -> None:
+    """Workers die on SIGTERM (Pool.terminate sends it when the map is done) and leave Ctrl-C to
+    the parent. Forked, they would inherit the CLI's SIGTERM handler, which raises like Ctrl-C:
+    a worker interrupted that way inside the pool's queue lock waited forever for its feeder
+    thread, and so did the command (seen once in ~40 runs)."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _run(index: int):
     assert _task is not None
     return _task(index)
@@ -46,7 +56,7 @@ def ordered_map(task: Callable[[int], R], count: int) -> Iterator[R]:
         return
     _task = task
     try:
-        with multiprocessing.get_context("fork").Pool(workers) as pool:
+        with multiprocessing.get_context("fork").Pool(workers, initializer=_worker_signals) as pool:
             yield from pool.imap(_run, range(count), chunksize=max(1, count // (8 * workers)))
     finally:
         _task = None
