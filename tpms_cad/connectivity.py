@@ -19,7 +19,6 @@ from functools import lru_cache
 from importlib import resources
 
 import numpy as np
-from scipy import ndimage
 
 from .surfaces import TWO_PI, Surface
 
@@ -37,6 +36,8 @@ def critical_values(surface: Surface, grid: int = 48, starts: int = 20) -> tuple
     g = np.arange(grid) * (TWO_PI / grid)
     X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
     grad2 = np.sum(surface.gradient(X, Y, Z) ** 2, axis=-1)
+    from scipy import ndimage  # here: built-in types read their ranges from the data file
+
     local_min = grad2 == ndimage.minimum_filter(grad2, size=3, mode="wrap")
     coarse = (np.arange(starts) + 0.25) * (TWO_PI / starts)
     cX, cY, cZ = np.meshgrid(coarse, coarse, coarse, indexing="ij")
@@ -73,6 +74,8 @@ def _solve(hess: np.ndarray, grad: np.ndarray) -> np.ndarray:
 
 def percolates(mask: np.ndarray) -> bool:
     """True when one component of mask spans the box along each of the three axes."""
+    from scipy import ndimage
+
     labels, count = ndimage.label(mask)
     if count == 0:
         return False
