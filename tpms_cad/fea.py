@@ -127,7 +127,9 @@ def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixR
     text = deck.read_text()
     nodes = np.array([[float(v) for v in line.split(",")[1:4]] for line in _block(text, r"\*NODE").splitlines()
                       if line.strip()])
-    env = {**os.environ, "OMP_NUM_THREADS": str(len(os.sched_getaffinity(0)))}
+    from .brep.pool import usable_cores
+
+    env = {**os.environ, "OMP_NUM_THREADS": str(usable_cores())}
     t0 = time.perf_counter()
     run = subprocess.run([ccx, "-i", deck.stem], cwd=deck.parent, capture_output=True, text=True, env=env)
     dat = deck.with_suffix(".dat")

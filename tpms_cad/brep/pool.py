@@ -22,11 +22,18 @@ MIN_ITEMS_PER_WORKER = 24  # below this a fork costs more than it saves
 _task: Callable | None = None  # set just before the fork; the workers inherit it
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (os.sched_getaffinity is Linux-only)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def worker_count(items: int) -> int:
     """Workers for `items` work items: usable cores (or TPMS_CAD_WORKERS), at most one per
     MIN_ITEMS_PER_WORKER items; 1 where fork is unavailable or inside a daemon process."""
     env = os.environ.get("TPMS_CAD_WORKERS", "").strip()
-    cores = int(env) if env.isdigit() and int(env) > 0 else len(os.sched_getaffinity(0))
+    cores = int(env) if env.isdigit() and int(env) > 0 else usable_cores()
     if "fork" not in multiprocessing.get_all_start_methods() or multiprocessing.current_process().daemon:
         return 1
     return max(1, min(cores, items // MIN_ITEMS_PER_WORKER))
