@@ -92,16 +92,21 @@ def _block(text: str, header: str) -> str:
     return m.group(1)
 
 
+def node_table(text: str) -> tuple[np.ndarray, np.ndarray]:
+    """(node ids, coordinates (n, 3)) of an .inp's *NODE block."""
+    rows = np.array([[float(v) for v in line.split(",")[:4]] for line in _block(text, r"\*NODE").splitlines()
+                     if line.strip()])
+    return rows[:, 0].astype(int), rows[:, 1:]
+
+
 def _compression_lines(body: str, load: Compression) -> str:
     if not re.search(r"^\*NSET,\s*NSET=bottom", body, flags=re.M | re.I) or \
             not re.search(r"^\*NSET,\s*NSET=top", body, flags=re.M | re.I):
         raise ValidationError("the body has no planar faces on its bottom and top planes (z = min, max) "
                               "to press between; a compression deck needs them")
-    nodes = np.array([[float(v) for v in line.split(",")[:4]] for line in _block(body, r"\*NODE").splitlines()
-                      if line.strip()])
-    ids = {int(i): k for k, i in enumerate(nodes[:, 0])}
+    node_ids, xyz = node_table(body)
+    ids = {int(i): k for k, i in enumerate(node_ids)}
     bottom = [int(v) for v in re.split(r"[,\s]+", _block(body, r"\*NSET,\s*NSET=bottom").strip()) if v]
-    xyz = nodes[:, 1:]
     height = float(xyz[:, 2].max() - xyz[:, 2].min())
     bx = np.array([xyz[ids[i], 0] for i in bottom])
     first, last = bottom[int(np.argmin(bx))], bottom[int(np.argmax(bx))]

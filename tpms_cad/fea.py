@@ -91,7 +91,7 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
     with tempfile.TemporaryDirectory(prefix="tpms-cad-fea-") as tmp:
         msh = Path(tmp) / "body.msh"
         tet_mesh(step_path, msh, size=size, order=order, cell_size=cell_size, progress=progress)
-        points, tets = _read_tets(msh, order)
+        points, tets = read_tets(msh, ("tetra10",) if order == 2 else ("tetra",))
     meshed = time.perf_counter() - t0
     result = compress(points, tets, youngs, poisson, strain, solver=solver, vtu=vtu, progress=progress)
     result.seconds = {"mesh": meshed, **result.seconds}
@@ -118,15 +118,13 @@ def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixR
     import shutil
     import subprocess
 
-    from .deck import _block
+    from .deck import node_table
 
     ccx = shutil.which("ccx")
     if ccx is None:
         raise InputError(CCX_HINT)
     deck = Path(deck)
-    text = deck.read_text()
-    nodes = np.array([[float(v) for v in line.split(",")[1:4]] for line in _block(text, r"\*NODE").splitlines()
-                      if line.strip()])
+    _, nodes = node_table(deck.read_text())
     from .brep.pool import usable_cores
 
     env = {**os.environ, "OMP_NUM_THREADS": str(usable_cores())}
@@ -148,15 +146,8 @@ def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixR
 
 
 def read_inp_tets(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes and tetrahedra of an Abaqus .inp (meshio's reader), for the built-in solver on the
-    very mesh CalculiX gets."""
-    import meshio
-
-    mesh = meshio.read(path, file_format="abaqus")
-    blocks = [c.data for c in mesh.cells if c.type in ("tetra10", "tetra")]
-    if not blocks:
-        raise ValidationError(f"'{path}' holds no tetrahedra")
-    return np.asarray(mesh.points, dtype=float), np.concatenate(blocks)
+    """Nodes and tetrahedra of an Abaqus .inp, for the built-in solver on the very mesh CalculiX gets."""
+    return read_tets(path, ("tetra10", "tetra"), file_format="abaqus")
 
 
 def _check_strain(strain: float) -> None:
@@ -164,14 +155,15 @@ def _check_strain(strain: float) -> None:
         raise InputError(f"strain must be in (0, {MAX_STRAIN:g}] (linear elasticity is a small-strain model), got {strain}")
 
 
-def _read_tets(msh: Path, order: int) -> tuple[np.ndarray, np.ndarray]:
+def read_tets(path: str | os.PathLike, kinds: tuple[str, ...], file_format: str | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes and the tetrahedra of the given meshio kinds in a mesh file (meshio's reader)."""
     import meshio
 
-    mesh = meshio.read(msh)
-    kind = "tetra10" if order == 2 else "tetra"
-    blocks = [c.data for c in mesh.cells if c.type == kind]
+    mesh = meshio.read(path, file_format=file_format)
+    blocks = [c.data for c in mesh.cells if c.type in kinds]
     if not blocks:
-        raise ValidationError(f"the mesh holds no {kind} elements")
+        raise ValidationError(f"'{Path(path).name}' holds no {' or '.join(kinds)} elements")
     return np.asarray(mesh.points, dtype=float), np.concatenate(blocks)
 
 
