@@ -368,15 +368,13 @@ def _cmd_fea(args: argparse.Namespace) -> int:
 
 def _fea_in_calculix(args, step, folder: Path, design, E: float, nu: float, cell_size, progress, t0: float) -> int:
     """The same test as a compression deck run by CalculiX (a cross-check on the built-in solver)."""
-    import shutil
     from dataclasses import asdict
 
     from .deck import Compression
-    from .fea import CCX_HINT, _check_strain, calculix
+    from .fea import _check_strain, calculix, ccx_path
     from .femesh import tet_mesh
 
-    if shutil.which("ccx") is None:
-        raise InputError(CCX_HINT)
+    ccx_path()
     if args.vtu:
         raise InputError("--vtu needs the built-in solver (CalculiX writes its own .frd)")
     _check_strain(args.strain)

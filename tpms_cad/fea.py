@@ -113,16 +113,23 @@ class CalculixResult:
 CCX_HINT = "CalculiX is not installed (Debian/Ubuntu: apt-get install calculix-ccx; it provides 'ccx')"
 
 
-def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixResult:
-    """Run a compression deck (deck.py) in CalculiX's ccx and read the reaction from the .dat."""
+def ccx_path() -> str:
+    """The ccx executable, or an InputError saying how to install it (checked before any work)."""
     import shutil
-    import subprocess
-
-    from .deck import node_table
 
     ccx = shutil.which("ccx")
     if ccx is None:
         raise InputError(CCX_HINT)
+    return ccx
+
+
+def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixResult:
+    """Run a compression deck (deck.py) in CalculiX's ccx and read the reaction from the .dat."""
+    import subprocess
+
+    from .deck import node_table
+
+    ccx = ccx_path()
     deck = Path(deck)
     _, nodes = node_table(deck.read_text())
     from .brep.pool import usable_cores
