@@ -1,3 +1,27 @@
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def step_file(tmp_path_factory):
+    """step_file(name, porosity, cells=1, **options) -> (spec, result, path): the build of
+    helpers.built written to STEP once per session. Copy the file before changing it."""
+    from helpers import built
+
+    from tpms_cad import export_step
+
+    cache = {}
+
+    def make(name, porosity, cells=1, **options):
+        key = (name, porosity, cells, tuple(sorted(options.items())))
+        spec, result = built(name, porosity, cells, **options)
+        if key not in cache:
+            path = tmp_path_factory.mktemp("bodies") / f"{name}_{porosity}.step"
+            export_step(result.shape, path, spec.describe())
+            cache[key] = path
+        return spec, result, cache[key]
+
+    return make

@@ -2,8 +2,6 @@
 porosity, a shifted level, a wrong cell size and a faceted export each fail for their reason."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -12,26 +10,19 @@ from OCP.BRep import BRep_Builder
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
 from OCP.TopoDS import TopoDS_Shell
 
-from tpms_cad import build_brep, export_step, make_spec
+from tpms_cad import export_step, make_spec
 from tpms_cad.faceted import faceted_solid
 from tpms_cad.mesh import capped_mesh, write_stl
 from tpms_cad.stepcheck import check_step, read_step, spec_for_file
 from tpms_cad.verify import _faces
 
-EXE = [sys.executable, "-m", "tpms_cad.cli"]
+from helpers import run_cli as run
+from helpers import run_process
 
 
-def run(*args):
-    return subprocess.run([*EXE, *args], capture_output=True, text=True, timeout=900)
-
-
-@pytest.fixture(scope="module")
-def gyroid(tmp_path_factory):
-    spec = make_spec("gyroid", porosity=0.7)
-    result = build_brep(spec)
-    path = tmp_path_factory.mktemp("check") / "gyroid.step"
-    export_step(result.shape, path, spec.describe())
-    return spec, result, path
+@pytest.fixture
+def gyroid(step_file):
+    return step_file("gyroid", 0.7)
 
 
 def test_a_good_file_passes_with_parameters_from_its_header(gyroid):
@@ -79,12 +70,12 @@ def test_a_removed_face_leaves_free_edges(gyroid, tmp_path):
 
 
 def test_a_wrong_porosity_is_reported(gyroid):
-    _, _, path = gyroid
+    _, result, path = gyroid
     r = run("check", str(path), "--porosity", "0.6", "--json")
     assert r.returncode == 1
     rep = json.loads(r.stdout)
     assert rep["volume_fraction_target"] == pytest.approx(0.4)
-    assert any(f.startswith("volume fraction 0.2998 vs target 0.4000") for f in rep["failures"])
+    assert any(f.startswith(f"volume fraction {result.volume_fraction:.4f} vs target 0.4000") for f in rep["failures"])
 
 
 def test_a_shifted_level_shows_as_deviation(gyroid):
@@ -130,7 +121,7 @@ def test_check_bad_input_is_one_line():
 def test_a_file_that_is_not_step_gets_our_one_line_and_nothing_else(tmp_path):
     bad = tmp_path / "notes.step"
     bad.write_text("these are notes, not ISO 10303-21\n")
-    r = run("check", str(bad), "--type", "G", "--porosity", "0.7")
+    r = run_process("check", str(bad), "--type", "G", "--porosity", "0.7")
     assert r.returncode == 2 and "is not a readable STEP file" in r.stderr
     assert r.stdout == ""  # OCCT's own parse errors are kept off stdout
     assert r.stderr.strip().count("\n") == 0
@@ -149,3 +140,72 @@ def test_api_messages_about_a_foreign_file_name_no_cli_flags(tmp_path):
     with pytest.raises(InputError) as got:
         spec_for_file(tmp_path / "box.step", type="gyroid")
     assert "porosity or level" in str(got.value) and "--" not in str(got.value)
+
+
+def test_a_shifted_body_fails_on_its_box(gyroid, tmp_path):
+    from build123d import Location
+
+    spec, result, _ = gyroid
+    shifted = tmp_path / "shifted.step"
+    export_step(result.shape.moved(Location((0.05, 0, 0))), shifted, spec.describe())
+    r = run("check", str(shifted), "--json")
+    assert r.returncode == 1
+    assert any(f.startswith("bounding box x 0.05..1.05 mm") for f in json.loads(r.stdout)["failures"])
+
+
+def test_a_wrong_cells_count_is_caught(gyroid):
+    _, _, path = gyroid
+    r = run("check", str(path), "--cells", "2", "--json")
+    assert r.returncode == 1
+    failures = json.loads(r.stdout)["failures"]
+    assert any("lattice box 0..2 mm" in f and "--cells" in f for f in failures)
+    assert any(f.startswith("volume fraction 0.03") for f in failures)  # 1 cell of 8
+
+
+def test_a_sliver_face_is_reported(tmp_path):
+    from build123d import Axis, Box, chamfer
+
+    sliver = chamfer(Box(1, 1, 1).edges().sort_by(Axis.Z)[0], 5e-7)  # a 5e-7 mm wide face
+    path = tmp_path / "sliver.step"
+    export_step(sliver, path, {"body": "box"})
+    r = run("check", str(path), "--type", "G", "--porosity", "0.7", "--json")
+    assert r.returncode == 1
+    assert any(f.startswith("sliver face: smallest face area 7.07e-07") for f in json.loads(r.stdout)["failures"])
+
+
+def _check_shape(shape, spec):
+    from tpms_cad.verify import check_brep, judge
+
+    c = check_brep(shape, spec.surface, spec.cell_size, [-spec.level, spec.level], box=((0, 0, 0), spec.box_size))
+    return c, judge(c, spec.tolerance, spec.box_volume, spec.volume_fraction)
+
+
+def test_a_large_edge_tolerance_is_reported(gyroid):
+    """STEP carries no edge tolerances (a re-read file gets the reader's), so this is the check
+    `check` runs on the shape it read, given a shape with one edge at 10 x the tolerance."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    spec, result, _ = gyroid
+    copy = BRepBuilderAPI_Copy(result.shape.wrapped).Shape()
+    BRep_Builder().UpdateEdge(TopoDS.Edge(TopExp_Explorer(copy, TopAbs_EDGE).Current()), 10 * spec.tolerance)
+    check, failures = _check_shape(copy, spec)
+    assert check.max_edge_tolerance == pytest.approx(10 * spec.tolerance)
+    assert failures == ["edge tolerance 0.01 mm > tolerance 0.001 mm"]
+
+
+def test_an_invalid_brep_is_reported(gyroid):
+    """One face turned inside out: BRepCheck finds the shell's orientation broken. (OCCT's STEP
+    reader repairs this one on reading, so the shape is checked as read, not through a file.)"""
+    spec, result, _ = gyroid
+    shell = TopoDS_Shell()
+    builder = BRep_Builder()
+    builder.MakeShell(shell)
+    for i, face in enumerate(_faces(result.shape.wrapped)):
+        builder.Add(shell, face.Reversed() if i == 0 else face)
+    shell.Closed(True)
+    check, failures = _check_shape(BRepBuilderAPI_MakeSolid(shell).Solid(), spec)
+    assert not check.valid and failures[0] == "BRepCheck invalid"
+    assert _check_shape(result.shape.wrapped, spec)[1] == []

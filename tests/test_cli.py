@@ -1,28 +1,24 @@
 """The command line: results on success, one-line errors with exit 2 and no file on bad input."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 import trimesh
 
-EXE = [sys.executable, "-m", "tpms_cad.cli"]
-
-
-def run(*args, cwd=None):
-    return subprocess.run([*EXE, *args], capture_output=True, text=True, cwd=cwd, timeout=600)
+from helpers import run_cli as run
+from helpers import occ_count, occ_free_edges, occ_read_step, occ_valid, occ_volume, run_process
 
 
 def test_stl_command_writes_a_watertight_file(tmp_path):
     out = tmp_path / "cell.stl"
-    r = run("stl", "--type", "P", "--porosity", "0.7", "--resolution", "32", "-o", str(out), "--json")
+    r = run_process("stl", "--type", "P", "--porosity", "0.7", "-o", str(out), "--json")
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     assert report["watertight"] and report["bodies"] == 1
-    assert abs(report["volume_error"]) < 0.005
+    # the file itself, read by trimesh: closed, one body, within the README's 0.3 % of 0.3 mm^3
     mesh = trimesh.load(str(out))
-    assert mesh.is_watertight
+    assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1
+    assert abs(mesh.volume / 0.3 - 1) < 0.003
     assert [p.name for p in tmp_path.iterdir()] == ["cell.stl"]  # no temp file left behind
 
 
@@ -105,13 +101,15 @@ def test_types_lists_ranges():
 
 def test_unitcell_command_writes_step_and_report(tmp_path):
     out, rep = tmp_path / "cell.step", tmp_path / "cell.json"
-    r = run("unitcell", "--type", "primitive", "--porosity", "0.6", "-o", str(out), "--report", str(rep))
+    r = run_process("unitcell", "--type", "primitive", "--porosity", "0.6", "-o", str(out), "--report", str(rep))
     assert r.returncode == 0, r.stderr
     report = json.loads(rep.read_text())
-    assert report["valid"] and report["free_edges"] == 0 and report["solids"] == 1
     assert report["step_bytes"] == out.stat().st_size
-    assert abs(report["volume_fraction"] - 0.4) < 0.002
-    assert report["deviation_max_mm"] <= 1e-3
+    # the written file, re-read and measured by OCCT directly (not the command's own check)
+    shape = occ_read_step(out)
+    assert occ_valid(shape) and occ_count(shape, "solid") == 1 and occ_free_edges(shape) == 0
+    assert occ_volume(shape) == pytest.approx(0.4, abs=0.001)
+    assert report["volume_fraction"] == pytest.approx(occ_volume(shape), abs=1e-6)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cell.json", "cell.step"]
 
 
