@@ -6,39 +6,43 @@ docs/meshing.md; here a subset of types and porosities as unit cells plus one 2x
 """
 
 import json
-import subprocess
-import sys
 
 import matplotlib.pyplot as plt
 import meshio
 import numpy as np
 import pytest
 
-from tpms_cad import build_brep, export_step, make_spec
 from tpms_cad.errors import InputError, ValidationError
 from tpms_cad.femesh import tet_mesh
 
-EXE = [sys.executable, "-m", "tpms_cad.cli"]
+from helpers import run_cli as run
 
 
-def run(*args):
-    return subprocess.run([*EXE, *args], capture_output=True, text=True, timeout=900)
-
-
-def _step(tmp_path, name, porosity, cells=1):
-    spec = make_spec(name, porosity=porosity, cells=cells)
-    path = tmp_path / f"{name}.step"
-    export_step(build_brep(spec).shape, path, spec.describe())
+def _step(step_file, name, porosity, cells=1):
+    spec, _, path = step_file(name, porosity, cells)
     return spec, path
 
 
+def independent_sicn(points, tets):
+    """SICN of linear tetrahedra from their corners: the sign of the Jacobian over the condition
+    number of the map from the regular tetrahedron, 3 / (|S|_F |S^-1|_F) (gmsh's definition)."""
+    edges = np.stack([points[tets[:, k]] - points[tets[:, 0]] for k in (1, 2, 3)], axis=-1)
+    regular = np.array([[1, 0.5, 0.5], [0, np.sqrt(3) / 2, np.sqrt(3) / 6], [0, 0, np.sqrt(2 / 3)]])
+    S = edges @ np.linalg.inv(regular)
+    cond = np.linalg.norm(S, axis=(1, 2)) * np.linalg.norm(np.linalg.inv(S), axis=(1, 2)) / 3
+    return np.sign(np.linalg.det(S)) / cond
+
+
+# worst SICN as measured on 2026-12-14 (gmsh 4.15), less ~15 %: a mesher or B-rep change that
+# makes worse tetrahedra fails here long before the product's own bar of 0.1.
 # I-WP 0.6 is the case whose k/8 cut planes left a 4 um B-rep edge (min SICN 0.09)
-@pytest.mark.parametrize("name,porosity", [("diamond", 0.9), ("iwp", 0.6), ("primitive", 0.6)])
-def test_cells_mesh_with_good_tetrahedra(name, porosity, tmp_path):
-    spec, step = _step(tmp_path, name, porosity)
+@pytest.mark.parametrize("name,porosity,sicn", [("diamond", 0.9, 0.17), ("iwp", 0.6, 0.24),
+                                                ("primitive", 0.6, 0.29)])
+def test_cells_mesh_with_good_tetrahedra(name, porosity, sicn, tmp_path, step_file):
+    spec, step = _step(step_file, name, porosity)
     out = tmp_path / "cell.inp"
     m = tet_mesh(step, out, cell_size=spec.cell_size)
-    assert m.sicn_min >= 0.1 and m.gamma_min > 0
+    assert m.sicn_min >= sicn and m.gamma_min > 0
     assert m.elements > 1000 and m.volumes == 1
     # straight-sided tets on curved sheets: the volume within a few % of the B-rep's
     assert m.mesh_volume == pytest.approx(spec.volume_fraction * spec.box_volume, rel=0.04)
@@ -47,9 +51,9 @@ def test_cells_mesh_with_good_tetrahedra(name, porosity, tmp_path):
     assert len(read.cells[0].data) == m.elements
 
 
-def test_inp_reads_back_with_plate_node_sets(tmp_path):
+def test_inp_reads_back_with_plate_node_sets(tmp_path, step_file):
     """The .inp holds only C3D4 tets and the TOP / BOTTOM node sets lie on z = N L and z = 0."""
-    spec, step = _step(tmp_path, "gyroid", 0.7)
+    spec, step = _step(step_file, "gyroid", 0.7)
     out = tmp_path / "cell.inp"
     r = run("mesh", str(step), "-o", str(out), "--json")
     assert r.returncode == 0, r.stderr
@@ -67,34 +71,37 @@ def test_inp_reads_back_with_plate_node_sets(tmp_path):
     # and every node on the planes z = 0 / z = 1 is in the sets (nothing missed)
     assert set(np.flatnonzero(np.abs(z - 1.0) < 1e-9)) <= set(top)
     assert set(np.flatnonzero(np.abs(z) < 1e-9)) <= set(bottom)
-    assert rep["sicn_min"] >= 0.1
+    assert rep["sicn_min"] >= 0.2  # measured 0.235
+    assert independent_sicn(mesh.points, mesh.cells[0].data).min() == pytest.approx(rep["sicn_min"], rel=1e-9)
 
 
-def test_second_order_and_vtu(tmp_path):
-    spec, step = _step(tmp_path, "primitive", 0.8)
+def test_second_order_and_vtu(tmp_path, step_file):
+    spec, step = _step(step_file, "primitive", 0.8)
     inp = tmp_path / "p2.inp"
     m2 = tet_mesh(step, inp, order=2, cell_size=1.0)
     read = meshio.read(inp)
     assert read.cells[0].type == "tetra10" and len(read.cells[0].data) == m2.elements
     assert "type=C3D10" in inp.read_text()
-    assert m2.sicn_min >= 0.1
+    assert m2.sicn_min >= 0.25  # measured 0.294 (curved P2 tets)
     vtu = tmp_path / "p.vtu"
     m1 = tet_mesh(step, vtu, cell_size=1.0)
     v = meshio.read(vtu)
     sicn = v.cell_data["sicn"][0]
-    assert len(sicn) == m1.elements and sicn.min() == pytest.approx(m1.sicn_min)
+    assert len(sicn) == m1.elements and m1.sicn_min >= 0.3  # measured 0.355
+    # the per-element SICN written to the .vtu is each tetrahedron's, recomputed from its corners
+    assert sicn == pytest.approx(independent_sicn(v.points, v.cells[0].data), abs=1e-9)
 
 
 def test_lattice_mesh_shortcut(tmp_path):
-    """unitcell/lattice --mesh: STEP and mesh in one command, 2x2x2 cells, plates at z = 0, 2."""
+    """unitcell/lattice --mesh: STEP and mesh in one command, 1x1x2 cells, plates at z = 0, 2."""
     step, msh, png = tmp_path / "l.step", tmp_path / "l.msh", tmp_path / "l.png"
-    r = run("lattice", "--type", "primitive", "--porosity", "0.9", "--cells", "2", "-o", str(step),
+    r = run("lattice", "--type", "primitive", "--porosity", "0.9", "--cells", "1", "1", "2", "-o", str(step),
             "--mesh", str(msh), "--preview", str(png), "--json")
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     image = plt.imread(png)
     assert image.shape[:2] == (800, 800) and image[..., :3].std() > 0.05  # a picture, not a blank
-    assert rep["mesh"]["sicn_min"] >= 0.1
+    assert rep["mesh"]["sicn_min"] >= 0.27  # P 0.9 2x2x2 in docs/meshing.md: 0.314
     mesh = meshio.read(msh)
     tets = sum(len(c.data) for c in mesh.cells if c.type == "tetra")
     assert tets == rep["mesh"]["elements"]
@@ -102,12 +109,12 @@ def test_lattice_mesh_shortcut(tmp_path):
     assert set(mesh.field_data) >= {"top", "bottom", "lattice"}
 
 
-def test_a_mesh_below_the_quality_bar_is_not_written(tmp_path):
-    _, step = _step(tmp_path, "gyroid", 0.6)
+def test_a_mesh_below_the_quality_bar_is_not_written(tmp_path, step_file):
+    _, step = _step(step_file, "gyroid", 0.7)
     out = tmp_path / "bad.inp"
     with pytest.raises(ValidationError, match="SICN below 0.99"):
         tet_mesh(step, out, cell_size=1.0, min_sicn=0.99)
-    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["gyroid.step"]
+    assert list(tmp_path.iterdir()) == []
     with pytest.raises(InputError, match="must end in"):
         tet_mesh(step, tmp_path / "x.stl")
 
@@ -123,3 +130,21 @@ def test_mesh_bad_input_is_one_line(args, message, tmp_path):
     r = run("mesh", str(step), *[a if not a.startswith("x.") else str(tmp_path / a) for a in args])
     assert r.returncode == 2 and message in r.stderr and r.stderr.strip().count("\n") == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.step"]
+
+
+def test_mesh_refuses_the_faceted_gyroid(tmp_path):
+    """The same gyroid cell as a triangle-soup STEP (as other tools export it): gmsh's tets on
+    the facets fall below SICN 0.1, so `mesh` says so, exits 1 and writes nothing."""
+    from build123d import Solid
+
+    from tpms_cad import export_step, make_spec
+    from tpms_cad.faceted import faceted_solid
+    from tpms_cad.mesh import capped_mesh, write_stl
+
+    spec = make_spec("gyroid", porosity=0.7)
+    write_stl(capped_mesh(spec, 12).mesh, tmp_path / "g.stl")
+    step = tmp_path / "faceted.step"
+    export_step(Solid(faceted_solid(tmp_path / "g.stl")), step, spec.describe())
+    r = run("mesh", str(step), "-o", str(tmp_path / "g.inp"))
+    assert r.returncode == 1 and "elements with SICN below 0.1" in r.stderr and "nothing written" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["faceted.step", "g.stl"]
