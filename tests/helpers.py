@@ -52,8 +52,8 @@ def _built(name: str, porosity: float, cells, options: tuple):
 
 def built(name: str, porosity: float, cells=1, **options):
     """(spec, BrepResult) of one build, shared by every test that asks for the same inputs.
-    Treat the result as read-only."""
-    return _built(name, porosity, cells, tuple(sorted(options.items())))
+    Treat the result as read-only; options left at None are the defaults."""
+    return _built(name, porosity, cells, tuple(sorted((k, v) for k, v in options.items() if v is not None)))
 
 
 # --- OCCT measured directly: checks of written files that do not go through tpms_cad.verify ---
@@ -103,3 +103,18 @@ def occ_free_edges(shape) -> int:
     faces_of = Map()
     TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, faces_of)
     return sum(1 for i in range(1, faces_of.Size() + 1) if faces_of.FindFromIndex(i).Size() == 1)
+
+
+def occ_edge_lengths(shape) -> list[float]:
+    """Length of every distinct edge, by OCCT's curve length (GCPnts_AbscissaPoint)."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.collections import IndexedMap_TopoDS_Shape_TopTools_ShapeMapHasher as ShapeMap
+    from OCP.GCPnts import GCPnts_AbscissaPoint
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp
+    from OCP.TopoDS import TopoDS
+
+    edges = ShapeMap()
+    TopExp.MapShapes_s(shape, TopAbs_EDGE, edges)
+    return [GCPnts_AbscissaPoint.Length_s(BRepAdaptor_Curve(TopoDS.Edge(edges.FindKey(i))))
+            for i in range(1, edges.Size() + 1)]

@@ -10,26 +10,36 @@ import pytest
 from build123d import import_step
 
 from tpms_cad import build_brep, export_step, make_spec
+from tpms_cad.api import DEVIATION_SHARE, FIT_FRACTION_ERROR
 from tpms_cad.export import read_step_parameters
 from tpms_cad.verify import check_brep, volume
+
+from helpers import built
 
 GRID = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0.5, 0.7, 0.9) for n in (1, 2)]
 # the default run: every cell of the grid and two lattices (the others of the grid are slow)
 FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2), ("iwp", 0.9, (2, 2, 1))]
 SLOW = [case for case in GRID if case not in FAST]
+# builds whose first fit the independent check sends back (measured 2026-12-14): P 0.5's first
+# fit kept 0.4 of the tolerance by its own probes but the check found a face at 0.54 (> 0.5)
+REFITS = {("primitive", 0.5, 1): 2}
 
 
-def _check_case(name, porosity, cells, tmp_path, tolerance=None):
-    spec = make_spec(name, porosity=porosity, cells=cells, tolerance=tolerance)
-    result = build_brep(spec)
+def _check_case(name, porosity, cells, tmp_path, tolerance=None, first_fit=True):
+    spec, result = built(name, porosity, cells, tolerance=tolerance)
     c = result.check
     assert c.valid, result.report()
     assert c.solids == 1 and c.shells == 1  # a sheet is one piece (corner fragments dropped, reported)
     assert c.free_edges == 0
     assert c.volume > 0
-    assert abs(result.volume_fraction - spec.volume_fraction) <= 0.001
-    # the surfaces' share of the tolerance budget, by the independent check
-    assert c.deviation_max is not None and c.deviation_max <= 0.5 * spec.tolerance
+    # the budget as promised, tighter than the acceptance gate (deviation <= tolerance, volume
+    # fraction within 0.002): the fits keep their shares at the first try (a fit that misses
+    # them shows as a refit), the independent check finds every face within DEVIATION_SHARE of
+    # the tolerance and the volume (with the dropped corner fragments) within FIT_FRACTION_ERROR
+    if first_fit:
+        assert result.fit_attempts == REFITS.get((name, porosity, cells), 1), (result.fit_attempts, result.fit_share)
+    assert abs((c.volume + sum(result.dropped_fragments)) / spec.box_volume - spec.volume_fraction) <= FIT_FRACTION_ERROR
+    assert c.deviation_max is not None and c.deviation_max <= DEVIATION_SHARE * spec.tolerance
     assert c.deviation_points > 1000
     assert c.max_edge_tolerance <= spec.tolerance
     assert c.faces_by_kind.get("bsplinesurface", 0) > 0 and c.faces_by_kind.get("plane", 0) > 0
@@ -64,14 +74,29 @@ def test_brep_chapter_grid(name, porosity, cells, tmp_path):
                                         # 1e-4: a pcurve gap once peaked between samples
                                         pytest.param("diamond", 1e-4, marks=pytest.mark.slow)])
 def test_tolerance_drives_the_fit(name, share, tmp_path):
-    """A loose tolerance still gives a valid solid within it (VF within 0.001), a tight one works too."""
-    result = _check_case(name, 0.7, 1, tmp_path, tolerance=share)
+    """A loose tolerance still gives a valid solid within its budget, a tight one works too (at
+    1e-2 L the fewest poles bias the volume fraction, so the build refits closer)."""
+    result = _check_case(name, 0.7, 1, tmp_path, tolerance=share, first_fit=share < 1e-2)
     assert result.check.deviation_max > 0.02 * share  # spent, not 100x inside
 
 
 def test_looser_tolerance_gives_fewer_poles():
-    poles = [build_brep(make_spec("gyroid", porosity=0.7, tolerance=t)).max_poles for t in (1e-3, 1e-4)]
+    poles = [built("gyroid", 0.7, tolerance=t)[1].max_poles for t in (None, 1e-4)]
     assert poles[0] < poles[1]
+
+
+def test_a_fit_that_misses_its_share_is_fitted_again(monkeypatch):
+    """The refit gate on its own: with the surface share at 2 x the tolerance (the fits keep
+    0.8 of it), the independent check finds faces beyond DEVIATION_SHARE, so the build cuts the
+    shares and fits again until it is within."""
+    from tpms_cad import api
+
+    monkeypatch.setattr(api, "SURFACE_SHARE", 2.0)
+    spec, first = built("gyroid", 0.7)
+    result = build_brep(spec)
+    assert result.fit_attempts > 1 and result.fit_share < 0.6
+    assert result.check.deviation_max <= DEVIATION_SHARE * spec.tolerance < first.check.deviation_max * 10
+    assert result.failures() == []
 
 
 def _plane_faces(shape):
@@ -103,9 +128,8 @@ def _regions_on_outer_faces(spec, n=400):
 
 
 def test_lattice_reuses_the_cell_and_caps_only_the_outside():
-    one = build_brep(make_spec("primitive", porosity=0.6, cells=1))
-    spec2 = make_spec("primitive", porosity=0.6, cells=2)
-    two = build_brep(spec2)
+    _, one = built("primitive", 0.6)
+    spec2, two = built("primitive", 0.6, 2)
     k1, k2 = one.check.faces_by_kind, two.check.faces_by_kind
     assert k2["bsplinesurface"] == 8 * k1["bsplinesurface"]  # every cell's charts, no more
     caps1, caps2 = _plane_faces(one.shape.wrapped), _plane_faces(two.shape.wrapped)
@@ -119,8 +143,7 @@ def test_step_uncertainty_covers_every_edge(tmp_path):
     exceeds the file's uncertainty (it did, and the re-read diamond 0.9 moved by 5e-4)."""
     import re
 
-    spec = make_spec("diamond", porosity=0.9)
-    result = build_brep(spec)
+    spec, result = built("diamond", 0.9)
     path = tmp_path / "d.step"
     export_step(result.shape, path, spec.describe())
     value = float(re.search(r"LENGTH_MEASURE\(([^)]*)\)", path.read_text()).group(1))
@@ -139,6 +162,16 @@ def test_same_inputs_give_byte_identical_step(tmp_path, monkeypatch):
     assert paths[0].read_bytes() == paths[1].read_bytes()
 
 
+def test_the_cli_in_two_processes_writes_the_same_bytes(tmp_path):
+    """`tpms-cad unitcell` run as its own process and through cli.main in this one."""
+    from helpers import run_cli, run_process
+
+    args = ["unitcell", "--type", "P", "--porosity", "0.7", "--quiet", "-o"]
+    assert run_process(*args, tmp_path / "a.step").returncode == 0
+    assert run_cli(*args, tmp_path / "b.step").returncode == 0
+    assert (tmp_path / "a.step").read_bytes() == (tmp_path / "b.step").read_bytes()
+
+
 def test_chart_fits_fork_only_when_it_pays(monkeypatch):
     from tpms_cad.brep.pool import MIN_ITEMS_PER_WORKER, worker_count
 
@@ -150,8 +183,7 @@ def test_chart_fits_fork_only_when_it_pays(monkeypatch):
 
 
 def test_gyroid_fragments_are_dropped_and_reported_or_kept():
-    spec = make_spec("gyroid", porosity=0.5)
-    dropped = build_brep(spec)
+    spec, dropped = built("gyroid", 0.5)
     assert len(dropped.dropped_fragments) == 2
     assert all(v < 1e-3 * dropped.check.volume for v in dropped.dropped_fragments)
     kept = build_brep(spec, keep_fragments=True)
@@ -184,21 +216,21 @@ def test_solid_network_cell(name):
 
 
 def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
-    """At porosity 0.6 the I-WP's k/8 planes meet the sheet 0.004 L from a box corner (a short
-    edge gmsh turned into SICN 0.09 tets); the skeleton takes the candidate set with the widest
-    clearance, which the search that chose the candidates puts at >= 0.0056 L."""
+    """At porosity 0.6 the I-WP's k/8 planes meet the sheet 0.004 L from a box corner (before the
+    curve joins that left a 4 um B-rep edge and SICN 0.09 tets; now the shortest edge is 0.0167 L
+    and the worst SICN 0.254). The skeleton takes the candidate plane set with the widest
+    clearance: its B-rep's shortest edge measured 0.0207 L."""
     import numpy as np
 
     from tpms_cad.brep.cells import build_skeleton, cut_planes, root_clearance, sample_lattice
 
-    spec = make_spec("iwp", porosity=0.6)
-    sk = build_skeleton(spec)
-    n = sk.n
-    samples = sample_lattice(spec, n)
+    from helpers import occ_edge_lengths
+
+    spec, result = built("iwp", 0.6)
+    assert min(occ_edge_lengths(result.occ)) > 0.019 * spec.cell_size  # k/8 planes: 0.0167 L
+    n = 96
     eighths = np.array([k * n // 8 for k in range(8)] + [n])
-    assert root_clearance(samples, eighths, sk.levels) < 0.005
-    assert root_clearance(samples, sk.planes, sk.levels) > 0.0056
-    assert not np.array_equal(sk.planes, eighths)
+    assert root_clearance(sample_lattice(spec, n), eighths, [-spec.level, spec.level]) < 0.005  # why
     # types with one plane set keep it (their geometry does not move)
     gyroid = make_spec("gyroid", porosity=0.7)
     assert len(cut_planes(gyroid)) == 1
@@ -208,8 +240,7 @@ def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
 def test_a_thick_gyroid_sheet_falls_back_to_eighth_boxes():
     """At porosity 0.3 a quarter-cell box holds a gyroid piece that is not a disk; the
     skeleton then cuts at k/8 (a valid input must not fail for want of boxes)."""
-    spec = make_spec("gyroid", porosity=0.3)
-    result = build_brep(spec)
+    spec, result = built("gyroid", 0.3)
     assert result.boxes_per_cell == 8
     assert result.failures() == []
     assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
@@ -256,8 +287,7 @@ def _two_edge_vertices_in_one_plane(shape, L):
 def test_curves_that_meet_only_each_other_are_one_edge():
     """After merging charts, an I-WP 0.7 cell had 314 vertices where just two curves of one
     plane meet (900 edges); join.py makes each such run one edge."""
-    spec = make_spec("iwp", porosity=0.7)
-    result = build_brep(spec)
+    spec, result = built("iwp", 0.7)
     joinable, edges = _two_edge_vertices_in_one_plane(result.occ, spec.cell_size)
     assert joinable == 0
     assert edges <= 640  # 900 before the joins

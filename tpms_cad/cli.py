@@ -485,7 +485,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
                          f"cases; a study takes at most {MAX_STUDY_CASES}")
     cases = [Case(t, p, args.cells, args.cell_size, args.network, args.stl, args.fea) for t in names for p in porosities]
     progress = Progress(False if args.quiet else None)
-    command = "tpms-cad " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = "tpms-cad " + " ".join(shlex.quote(a) for a in args.argv)
     if args.scheduler:
         from importlib.util import find_spec
 
@@ -729,10 +729,12 @@ def _message(exc: InputError) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    if not (sys.argv[1:] if argv is None else argv):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:
         parser.print_help(sys.stderr)
         return 2
     args = parser.parse_args(argv)
+    args.argv = argv  # as typed (study writes it into its table), also when called in-process
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
