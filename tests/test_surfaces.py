@@ -40,15 +40,38 @@ def test_hessian_matches_gradient_differences(name):
         assert np.max(np.abs(fd - hess[:, :, axis])) < 1e-6
 
 
+def _table_3_1(X, Y, Z):
+    """The chapter's Table 3.1, typed out in numpy (not through our expressions or parser)."""
+    c, s = np.cos, np.sin
+    return {
+        "primitive": c(X) + c(Y) + c(Z),
+        "gyroid": s(X) * c(Y) + s(Z) * c(X) + s(Y) * c(Z),
+        "diamond": c(X) * c(Y) * c(Z) - s(X) * s(Y) * s(Z),
+        "iwp": 2 * (c(X) * c(Y) + c(Y) * c(Z) + c(Z) * c(X)) - (c(2 * X) + c(2 * Y) + c(2 * Z)),
+        "frd": 4 * c(X) * c(Y) * c(Z) - (c(2 * X) * c(2 * Y) + c(2 * X) * c(2 * Z) + c(2 * Y) * c(2 * Z)),
+        "lidinoid": 0.5 * (s(2 * X) * c(Y) * s(Z) + s(2 * Y) * c(Z) * s(X) + s(2 * Z) * c(X) * s(Y))
+        - 0.5 * (c(2 * X) * c(2 * Y) + c(2 * Y) * c(2 * Z) + c(2 * Z) * c(2 * X)) + 0.15,
+    }
+
+
+@pytest.mark.parametrize("name", SURFACE_NAMES)
+def test_table_3_1_values_at_random_points(name):
+    """Every type against the table at 200 random points (a swapped sin/cos or a wrong
+    coefficient fails; at the origin alone the gyroid is 0 for any arrangement)."""
+    want = _table_3_1(*PTS.T)[name]
+    assert np.allclose(get_surface(name).value(*PTS.T), want, rtol=0, atol=1e-12)
+    assert np.allclose(get_surface(name).field(PTS / TWO_PI * 2.0, 2.0), want, rtol=0, atol=1e-12)
+
+
 def test_table_3_1_values_at_known_points():
     origin = (np.zeros(1),) * 3
     assert get_surface("P").value(*origin)[0] == pytest.approx(3.0)
-    assert get_surface("G").value(*origin)[0] == pytest.approx(0.0)
     assert get_surface("D").value(*origin)[0] == pytest.approx(1.0)
     # Table 3.1 I-WP: 2*3 - 3 = 3 at the origin; Eq. 3.5's cos^2 form would give 0 there
     assert get_surface("I-WP").value(*origin)[0] == pytest.approx(3.0)
-    assert get_surface("F-RD").value(*origin)[0] == pytest.approx(4.0 - 3.0)
-    assert get_surface("L").value(*origin)[0] == pytest.approx(-1.5 + 0.15)
+    quarter = (np.full(1, np.pi / 2),) * 3
+    assert get_surface("G").value(*quarter)[0] == pytest.approx(0.0, abs=1e-15)  # sin * cos(pi/2)
+    assert get_surface("G").value(np.full(1, np.pi / 2), np.zeros(1), np.zeros(1))[0] == pytest.approx(1.0)
 
 
 def test_world_coordinates_scale_with_cell_size():
@@ -72,9 +95,14 @@ def test_unknown_type_message_lists_valid_types():
 
 
 def test_custom_equation_equals_builtin():
+    """A typed equation goes through sympy; the built-ins through the generated surface_code:
+    both are checked against numpy written by hand."""
     s = get_surface(equation="cos(X)+cos(Y)+cos(Z)")
-    assert np.allclose(s.value(*PTS.T), get_surface("P").value(*PTS.T))
-    assert np.allclose(s.gradient(*PTS.T), get_surface("P").gradient(*PTS.T))
+    X, Y, Z = PTS.T
+    assert np.allclose(s.value(X, Y, Z), np.cos(X) + np.cos(Y) + np.cos(Z), rtol=0, atol=1e-13)
+    assert np.allclose(s.gradient(X, Y, Z), -np.sin(PTS), rtol=0, atol=1e-13)
+    g = get_surface(equation="sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)")
+    assert np.allclose(g.value(X, Y, Z), _table_3_1(X, Y, Z)["gyroid"], rtol=0, atol=1e-13)
     caret = get_surface(equation="cos(X)^2 + sin(y)")  # ^ as power, lower case as phases
     assert np.allclose(caret.value(*PTS.T), np.cos(PTS[:, 0]) ** 2 + np.sin(PTS[:, 1]))
 

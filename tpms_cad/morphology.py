@@ -198,8 +198,8 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
     if spec.network == "sheet":
         mid = level_samples(s, 0.0, lines)
         # cell size 2 pi: verify's Newton projection then works in phase units
-        t = (level_set_distance(s, TWO_PI, [-spec.level], mid.points, iterations=12)
-             + level_set_distance(s, TWO_PI, [spec.level], mid.points, iterations=12))
+        t = (level_set_distance(s, TWO_PI, [-spec.level], mid.points)
+             + level_set_distance(s, TWO_PI, [spec.level], mid.points))
         sheet_wall = (float(t.min()), float(np.sum(t * mid.weights) / mid.weights.sum()), float(t.max()))
         # a wall thinner than three voxels would leak in the voxel masks: refine the grid
         voxels = int(min(MAX_VOXELS, max(voxels, np.ceil(2 * TWO_PI / sheet_wall[0]))))

@@ -172,18 +172,30 @@ def face_sample_points(shape, deflection: float, box: Box | None = None,
 
 
 def level_set_distance(surface: Surface, cell_size: float, levels: list[float], points: np.ndarray,
-                       iterations: int = 8) -> np.ndarray:
-    """Distance from each point to the nearest of the level sets F = s (Newton along grad F)."""
+                       iterations: int = 60) -> np.ndarray:
+    """Distance from each point to the nearest of the level sets F = s (Newton along grad F).
+
+    Iterates until every step is below 1e-12 L (a fixed count under-reported points far from
+    the surface: 8 steps from 99 L off a sphere stop 0.01 L short). A point still moving after
+    `iterations` gets its last step's length added, so a deviation is never reported smaller
+    than it was measured."""
     f0 = surface.field(points, cell_size)
     lv = np.asarray(levels)
     target = lv[np.argmin(np.abs(f0[:, None] - lv[None, :]), axis=1)]
     p = points.copy()
+    active = np.arange(len(p))
+    step_len = np.zeros(len(p))
     for _ in range(iterations):
-        f = surface.field(p, cell_size) - target
-        g = surface.field_gradient(p, cell_size)
-        g2 = np.einsum("ij,ij->i", g, g)
-        p -= (f / np.maximum(g2, 1e-300))[:, None] * g
-    return np.linalg.norm(p - points, axis=1)
+        q = p[active]
+        f = surface.field(q, cell_size) - target[active]
+        g = surface.field_gradient(q, cell_size)
+        step = (f / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300))[:, None] * g
+        p[active] = q - step
+        step_len[active] = np.linalg.norm(step, axis=1)
+        active = active[step_len[active] > 1e-12 * cell_size]
+        if active.size == 0:
+            break
+    return np.linalg.norm(p - points, axis=1) + np.where(step_len > 1e-12 * cell_size, step_len, 0.0)
 
 
 def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,

@@ -1,0 +1,48 @@
+"""verify.level_set_distance, the measure behind every deviation figure and the wall thickness:
+exact on level sets whose distance is known, and converged far from the surface."""
+
+import numpy as np
+import pytest
+
+from tpms_cad.surfaces import get_surface
+from tpms_cad.verify import level_set_distance
+
+
+class Sphere:
+    """F = |p|^2 (duck-typed Surface): the level set F = r^2 is the sphere of radius r."""
+
+    def field(self, p, cell_size):
+        return np.einsum("ij,ij->i", p, p)
+
+    def field_gradient(self, p, cell_size):
+        return 2 * p
+
+
+def test_planes_of_cos_x_at_their_known_distance():
+    """cos(2 pi x / L) = +-c: the planes x = +-x0 (mod L), x0 = L acos(c) / 2 pi."""
+    L, c = 2.0, 0.3
+    x0 = L * np.arccos(c) / (2 * np.pi)
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, L, size=(500, 3))
+    x1 = L * np.arccos(-c) / (2 * np.pi)  # the other level
+    planes = np.array([x0, L - x0, x1, L - x1])
+    want = np.min(np.abs(pts[:, :1] - planes[None, :]), axis=1)
+    # the nearest level by value is not always the nearest in space: keep points within 0.05 L
+    near = want < 0.05 * L
+    got = level_set_distance(get_surface(equation="cos(X)"), L, [-c, c], pts[near])
+    assert near.sum() > 50 and np.allclose(got, want[near], rtol=0, atol=1e-12 * L)
+
+
+def test_sphere_from_near_and_far():
+    pts = np.array([[1.2, 0, 0], [0, 0.5, 0], [3, 4, 0], [0, 0, 100.0], [60, -80, 0]])
+    got = level_set_distance(Sphere(), 1.0, [1.0], pts)
+    assert got == pytest.approx(np.abs(np.linalg.norm(pts, axis=1) - 1), abs=1e-9)
+    # 8 Newton steps (the fixed count this replaced) stop 0.01 short from 99 off
+    assert got[3] == pytest.approx(99.0, abs=1e-9)
+
+
+def test_an_unconverged_point_is_not_reported_nearer():
+    """Cut to 3 steps, the point 99 off has moved only 87.5 (100 -> 50 -> 25 -> 12.5): the last
+    step is added, so the distance is not under-reported (99.96 >= 99)."""
+    got = level_set_distance(Sphere(), 1.0, [1.0], np.array([[0, 0, 100.0]]), iterations=3)[0]
+    assert 99.0 <= got < 101.0
