@@ -1,8 +1,9 @@
 """B-rep solids: valid, closed, the right volume, on the level sets, re-readable, reproducible.
 
 The default run covers the chapter's grid as unit cells (P, G, D, I-WP x porosity 0.5 / 0.7 /
-0.9) and two lattices (G 0.7 2x2x2, I-WP 0.9 2x2x1). The other 2x2x2 cases (P 0.5 and D 0.9
-among them) and the diamond at tolerance 1e-4 / 1e-5 L are marked slow (`pytest -m slow`, ~5 min); scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
+0.9) and one lattice (G 0.7 2x2x2). The other 2x2x2 cases (P 0.5 and D 0.9 among them), the I-WP
+0.9 2x2x1 and the diamond at tolerance 1e-4 / 1e-5 L are marked slow (`pytest -m slow`);
+scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
 at porosity 0.5-0.9 and tet-meshes it (docs/meshing.md).
 """
 
@@ -18,8 +19,8 @@ from helpers import built
 
 GRID = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0.5, 0.7, 0.9) for n in (1, 2)]
 # the default run: every cell of the grid and two lattices (the others of the grid are slow)
-FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2), ("iwp", 0.9, (2, 2, 1))]
-SLOW = [case for case in GRID if case not in FAST]
+FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2)]
+SLOW = [case for case in GRID if case not in FAST] + [("iwp", 0.9, (2, 2, 1))]
 # builds whose first fit the independent check sends back (measured 2026-12-14): P 0.5's first
 # fit kept 0.4 of the tolerance by its own probes but the check found a face at 0.54 (> 0.5)
 REFITS = {("primitive", 0.5, 1): 2}

@@ -34,7 +34,7 @@ def test_capped_stl_is_one_closed_outward_body_of_target_volume(name, porosity, 
     assert mesh.volume > 0
     assert_outward(spec, mesh)
     target = spec.volume_fraction * spec.box_volume
-    assert abs(mesh.volume / target - 1) < 0.005
+    assert abs(mesh.volume / target - 1) < 0.003  # the README's figure at the default resolution
     # and it survives a write / re-read as STL
     path = tmp_path / "cell.stl"
     write_stl(mesh, str(path))
@@ -68,5 +68,5 @@ def test_optimize_improves_triangles_and_keeps_the_body():
     after = triangle_quality(opt)
     assert opt.is_watertight and len(opt.split(only_watertight=False)) == 1
     assert after.min_angle > max(10.0, before.min_angle)
-    assert after.max_aspect < before.max_aspect
+    assert np.isfinite(after.max_aspect) and after.max_aspect < min(before.max_aspect, 5.0)  # measured 2.8
     assert abs(opt.volume / (spec.volume_fraction * spec.box_volume) - 1) < 0.005
