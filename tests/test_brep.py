@@ -70,7 +70,8 @@ def test_brep_chapter_grid(name, porosity, cells, tmp_path):
     _check_case(name, porosity, cells, tmp_path)
 
 
-@pytest.mark.parametrize("name,share", [("gyroid", 1e-2), ("diamond", 1e-2), ("gyroid", 1e-5),
+@pytest.mark.parametrize("name,share", [("gyroid", 1e-2), ("diamond", 1e-2),
+                                        pytest.param("gyroid", 1e-5, marks=pytest.mark.slow),
                                         pytest.param("diamond", 1e-5, marks=pytest.mark.slow),
                                         # 1e-4: a pcurve gap once peaked between samples
                                         pytest.param("diamond", 1e-4, marks=pytest.mark.slow)])
@@ -190,6 +191,16 @@ def test_gyroid_fragments_are_dropped_and_reported_or_kept():
     kept = build_brep(spec, keep_fragments=True)
     assert kept.check.solids == 3 and kept.check.valid
     assert kept.check.volume == pytest.approx(dropped.check.volume + sum(dropped.dropped_fragments), rel=1e-6)
+
+
+def test_dropped_fragments_count_toward_the_volume_gate():
+    """Gyroid 0.4: the two dropped corner fragments are 0.0014 of the box, more than the gate's
+    0.001; the cell was refused although its surfaces were right (found by the study test)."""
+    spec, result = built("gyroid", 0.4)
+    dropped = sum(result.dropped_fragments) / spec.box_volume
+    assert dropped > 0.001 and len(result.dropped_fragments) == 2
+    assert result.failures() == []
+    assert abs(result.volume_fraction + dropped - spec.volume_fraction) <= FIT_FRACTION_ERROR
 
 
 def test_public_api_returns_build123d_solids():

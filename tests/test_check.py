@@ -99,7 +99,7 @@ def test_a_faceted_export_is_measured_on_its_facets(tmp_path):
     is measured at the facet centres, where the chords are farthest from the surface."""
     spec = make_spec("primitive", porosity=0.7)
     stl = tmp_path / "p.stl"
-    write_stl(capped_mesh(spec, 16).mesh, stl)
+    write_stl(capped_mesh(spec, 12).mesh, stl)  # 12 samples per cell: ~1500 facets
     step = tmp_path / "faceted.step"
     export_step(Solid(faceted_solid(stl)), step)
     assert read_step(step) is not None
@@ -108,7 +108,7 @@ def test_a_faceted_export_is_measured_on_its_facets(tmp_path):
     assert r.returncode == 1
     assert set(rep["faces_by_kind"]) == {"plane"} and rep["faces"] > 1000
     assert rep["valid"] and rep["free_edges"] == 0 and rep["solids"] == 1
-    assert rep["deviation_max_mm"] > 2 * spec.tolerance  # 16 samples per cell: chords far off
+    assert rep["deviation_max_mm"] > 2 * spec.tolerance  # chords far off
     assert any(f.startswith("deviation") for f in rep["failures"])
 
 

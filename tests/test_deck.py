@@ -34,13 +34,9 @@ def prism_deck(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def gyroid_deck(tmp_path_factory):
-    from tpms_cad import build_brep, make_spec
-
+def gyroid_deck(tmp_path_factory, step_file):
     folder = tmp_path_factory.mktemp("gyroid")
-    spec = make_spec("gyroid", porosity=0.7)
-    export_step(build_brep(spec).occ, folder / "g.step", spec.describe())
-    tet_mesh(folder / "g.step", folder / "g.inp", size=0.15, order=2, cell_size=1.0, load=TI)
+    tet_mesh(step_file("gyroid", 0.7)[2], folder / "g.inp", size=0.15, order=2, cell_size=1.0, load=TI)
     return folder / "g.inp"
 
 
@@ -60,12 +56,8 @@ def test_deck_uses_only_the_common_keywords_and_no_path(prism_deck):
     assert "units mm, N, MPa" in text and "body=prism" in text
 
 
-def test_plain_inp_gets_the_design_heading_not_a_path(tmp_path):
-    from tpms_cad import build_brep, make_spec
-
-    spec = make_spec("primitive", porosity=0.7)
-    export_step(build_brep(spec).occ, tmp_path / "p.step", spec.describe())
-    tet_mesh(tmp_path / "p.step", tmp_path / "p.inp", size=0.2, cell_size=1.0)
+def test_plain_inp_gets_the_design_heading_not_a_path(tmp_path, step_file):
+    tet_mesh(step_file("primitive", 0.7)[2], tmp_path / "p.inp", size=0.2, cell_size=1.0)
     head = (tmp_path / "p.inp").read_text().split("*NODE")[0]
     assert head.startswith("*HEADING\ntpms-cad") and "surface=primitive" in head
     assert "/" not in head and "*STEP" not in (tmp_path / "p.inp").read_text()

@@ -46,15 +46,12 @@ def test_plates_let_the_body_expand_sideways(prism):
 
 
 @pytest.fixture(scope="module")
-def gyroid_mesh(tmp_path_factory):
-    from tpms_cad import build_brep, make_spec
+def gyroid_mesh(tmp_path_factory, step_file):
     from tpms_cad.fea import read_tets
     from tpms_cad.femesh import tet_mesh
 
     folder = tmp_path_factory.mktemp("gyroid")
-    spec = make_spec("gyroid", porosity=0.7)
-    export_step(build_brep(spec).occ, folder / "g.step", spec.describe())
-    tet_mesh(folder / "g.step", folder / "g.msh", size=0.15, order=2, cell_size=1.0)
+    tet_mesh(step_file("gyroid", 0.7)[2], folder / "g.msh", size=0.15, order=2, cell_size=1.0)
     return read_tets(folder / "g.msh", ("tetra10",))
 
 

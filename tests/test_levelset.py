@@ -1,5 +1,7 @@
 """Volume fraction, the porosity -> level solve and the connected ranges."""
 
+from functools import lru_cache
+
 import numpy as np
 import pytest
 from scipy.optimize import brentq
@@ -31,35 +33,39 @@ def test_table_3_2_reproduced(name):
         assert abs(volume_fraction(s, c, "sheet") - vf) <= allowed, (name, c, vf)
 
 
-def independent_fraction_below(surface, level, n=320, m=320):
-    """Exact line integral along X on a shifted grid, roots by plain bisection.
-
-    Shares no code with tpms_cad.levelset: other direction, other grid, other root finder.
-    """
+@lru_cache(maxsize=1)
+def _x_lines(surface, n=200, m=200):
+    """F sampled along X-lines of a shifted (Y, Z) grid (once per surface: 10 levels use it)."""
     ys = (np.arange(n) + 0.37) * TWO_PI / n
     zs = (np.arange(n) + 0.81) * TWO_PI / n
     xs = np.arange(m + 1) * TWO_PI / m  # closed: last sample = first + period
     Yg, Zg = np.meshgrid(ys, zs, indexing="ij")
-    total = 0.0
-    for a in range(n):  # slice by slice to keep memory small
-        Y = Yg[a][:, None]
-        Z = Zg[a][:, None]
-        f = surface.value(xs[None, :], Y, Z) - level
-        below = f <= 0
-        total += np.count_nonzero(below[:, 0]) * TWO_PI
-        for sign, mask in ((1.0, below[:, :-1] & ~below[:, 1:]), (-1.0, ~below[:, :-1] & below[:, 1:])):
-            j, k = np.nonzero(mask)
-            lo, hi = xs[k].copy(), xs[k + 1].copy()
-            yy, zz = Yg[a][j], Zg[a][j]
-            f_lo = surface.value(lo, yy, zz) - level
-            for _ in range(45):
-                mid = 0.5 * (lo + hi)
-                fm = surface.value(mid, yy, zz) - level
-                same = np.sign(fm) == np.sign(f_lo)
-                lo = np.where(same, mid, lo)
-                f_lo = np.where(same, fm, f_lo)
-                hi = np.where(same, hi, mid)
-            total += sign * float(np.sum(0.5 * (lo + hi)))
+    Y, Z = Yg.reshape(-1, 1), Zg.reshape(-1, 1)
+    return xs, Y, Z, np.concatenate([surface.value(xs[None, :], Y[a:a + 12800], Z[a:a + 12800])
+                                     for a in range(0, n * n, 12800)])
+
+
+def independent_fraction_below(surface, level, n=200):
+    """Exact line integral along X on a shifted grid, roots by plain bisection.
+
+    Shares no code with tpms_cad.levelset: other direction, other grid, other root finder.
+    """
+    xs, Y, Z, F = _x_lines(surface, n)
+    below = F <= level
+    total = np.count_nonzero(below[:, 0]) * TWO_PI
+    for sign, mask in ((1.0, below[:, :-1] & ~below[:, 1:]), (-1.0, ~below[:, :-1] & below[:, 1:])):
+        j, k = np.nonzero(mask)
+        lo, hi = xs[k].copy(), xs[k + 1].copy()
+        yy, zz = Y[j, 0], Z[j, 0]
+        f_lo = surface.value(lo, yy, zz) - level
+        for _ in range(45):
+            mid = 0.5 * (lo + hi)
+            fm = surface.value(mid, yy, zz) - level
+            same = np.sign(fm) == np.sign(f_lo)
+            lo = np.where(same, mid, lo)
+            f_lo = np.where(same, fm, f_lo)
+            hi = np.where(same, hi, mid)
+        total += sign * float(np.sum(0.5 * (lo + hi)))
     return total / (TWO_PI * n * n)
 
 

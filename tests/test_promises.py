@@ -162,3 +162,12 @@ def test_other_types_build_valid_breps(name, porosity, tmp_path):
 
     assert occ_valid(shape) and occ_free_edges(shape) == 0
     assert occ_volume(shape) == pytest.approx(1 - porosity, abs=0.001)
+
+
+def test_a_reader_that_leaves_early_gets_no_traceback():
+    """`tpms-cad types | head -1`: the pipe closes before the output is written (BrokenPipeError
+    printed a traceback)."""
+    proc = subprocess.Popen([*EXE, "types"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # no reader at all: the first write fails
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and err == "", err

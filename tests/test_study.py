@@ -13,12 +13,12 @@ from helpers import run_process
 
 def test_study_runs_reports_failures_and_resumes(tmp_path):
     out = tmp_path / "study"
-    args = ["study", "--types", "P", "G", "--porosity", "0.3", "0.8", "--jobs", "2", "--out", str(out)]
+    args = ["study", "--types", "P", "G", "--porosity", "0.4", "0.8", "--jobs", "2", "--out", str(out)]
     r = run_process(*args, timeout=1200)
-    assert r.returncode == 1, r.stderr  # P at porosity 0.3 is outside its range: one failed case
+    assert r.returncode == 1, r.stderr  # P at porosity 0.4 is outside its range: one failed case
     rows = list(csv.DictReader((out / "study.csv").open()))
     assert [(x["type"], float(x["porosity"]), x["status"]) for x in rows] == [
-        ("primitive", 0.3, "failed"), ("primitive", 0.8, "ok"), ("gyroid", 0.3, "ok"), ("gyroid", 0.8, "ok")]
+        ("primitive", 0.4, "failed"), ("primitive", 0.8, "ok"), ("gyroid", 0.4, "ok"), ("gyroid", 0.8, "ok")]
     assert "< porosity <" in rows[0]["error"]
     for x in rows[1:]:
         stem = f"{x['type']}_p{round(100 * float(x['porosity'])):02d}"
@@ -26,7 +26,7 @@ def test_study_runs_reports_failures_and_resumes(tmp_path):
         assert x["valid"] == "True" and float(x["pore_size_mean_mm"]) > 0
     table = (out / "study.md").read_text()
     assert "| primitive | 0.8 |" in table
-    assert "Made by `tpms-cad study --types P G --porosity 0.3 0.8" in table
+    assert "Made by `tpms-cad study --types P G --porosity 0.4 0.8" in table
     assert "3 of 4 cases ok" in table and r.stdout.rstrip().endswith("3 of 4 cases ok")
     for png in ("study.png", "montage.png"):
         assert plt.imread(out / png)[..., :3].std() > 0.01
@@ -34,15 +34,15 @@ def test_study_runs_reports_failures_and_resumes(tmp_path):
     # the finished one is left as it was (same files, same times)
     (out / "primitive_p80.json").unlink()
     (out / "gyroid_p80.json").write_text('{"type": "gyroid", "status": "o')
-    kept = {p.name: p.stat().st_mtime_ns for p in out.glob("gyroid_p30.*")}
+    kept = {p.name: p.stat().st_mtime_ns for p in out.glob("gyroid_p40.*")}
     assert len(kept) == 3  # .step, .png, .json
     again = run(*args)
     assert again.returncode == 1, again.stderr
-    assert again.stdout.count("skipped (complete)") == 1 and "gyroid     0.30  skipped (complete)" in again.stdout
-    assert {p.name: p.stat().st_mtime_ns for p in out.glob("gyroid_p30.*")} == kept
+    assert again.stdout.count("skipped (complete)") == 1 and "gyroid     0.40  skipped (complete)" in again.stdout
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("gyroid_p40.*")} == kept
     redone = [json.loads((out / f"{stem}.json").read_text()) for stem in ("primitive_p80", "gyroid_p80")]
     assert [rec["status"] for rec in redone] == ["ok", "ok"]
-    assert "Made by `tpms-cad study --types P G --porosity 0.3 0.8" in (out / "study.md").read_text()
+    assert "Made by `tpms-cad study --types P G --porosity 0.4 0.8" in (out / "study.md").read_text()
 
 
 def test_study_bad_input_is_one_line(tmp_path):

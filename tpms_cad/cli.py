@@ -750,6 +750,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValidationError as exc:
         print(f"tpms-cad {args.command}: failed: {exc}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # `tpms-cad types | head`: the reader left; say nothing more
+        _silence_stdout()
+        return 141  # as a shell reports a process ended by SIGPIPE
     except MemoryError:
         print(f"tpms-cad {args.command}: failed: out of memory; nothing written (a smaller case, or "
               "see the memory estimate without --force)", file=sys.stderr)
@@ -763,6 +766,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so the interpreter's own flush at exit cannot raise again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # stdout is not a file (tests, embedding)
+        pass
 
 
 def threading_main() -> bool:
