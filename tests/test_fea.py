@@ -10,6 +10,8 @@ import pytest
 from tpms_cad import export_step
 from tpms_cad.fea import compress, compress_step
 
+from helpers import run_cli
+
 E_TI, NU_TI = 110e3, 0.3
 
 
@@ -98,8 +100,7 @@ def test_vtu_holds_displacement_and_von_mises(gyroid_direct):
                                           (["--youngs", "1000"], "Poisson's ratio must be in"),
                                           (["--material", "316l", "--youngs", "1"], "not both")])
 def test_cli_refuses_bad_input_in_one_line(prism, args, message):
-    out = subprocess.run([sys.executable, "-m", "tpms_cad.cli", "fea", str(prism[0]), *args],
-                         capture_output=True, text=True)
+    out = run_cli("fea", prism[0], *args)
     assert out.returncode == 2 and message in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
 

@@ -4,7 +4,6 @@ symmetry), by topology (Gauss-Bonnet) and by a fine marching-cubes mesh (surface
 import json
 import math
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -15,7 +14,7 @@ from tpms_cad import make_spec
 from tpms_cad.morphology import level_samples, morphology
 from tpms_cad.surfaces import TWO_PI, get_surface
 
-EXE = [sys.executable, "-m", "tpms_cad.cli"]
+from helpers import EXE, run_cli
 
 
 def _mc_area(surface, level, n=200):
@@ -101,6 +100,5 @@ def test_report_command_and_verdict():
     assert rep["biomedical_verdict"].startswith("inside")
     lo, hi = rep["cell_size_for_window_mm"]
     assert lo < 1.0 < hi
-    big = subprocess.run([*EXE, "report", "--type", "gyroid", "--porosity", "0.7", "--cell-size", str(1.5 * hi)],
-                         capture_output=True, text=True, timeout=600)
+    big = run_cli("report", "--type", "gyroid", "--porosity", "0.7", "--cell-size", str(1.5 * hi))
     assert big.returncode == 0 and "outside the bone-ingrowth window: mean pore size" in big.stdout
