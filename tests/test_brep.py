@@ -220,11 +220,10 @@ def test_public_api_returns_build123d_solids():
 
 @pytest.mark.parametrize("name", ["primitive", "gyroid"])
 def test_solid_network_cell(name):
-    spec = make_spec(name, network="solid", porosity=0.6)
-    result = build_brep(spec)
+    spec, result = built(name, 0.6, network="solid")
     assert result.check.valid and result.check.free_edges == 0 and result.check.solids == 1
-    assert abs(result.volume_fraction - 0.4) <= 0.001
-    assert result.check.deviation_max <= 0.5 * spec.tolerance
+    assert result.fit_attempts == 1 and abs(result.volume_fraction - 0.4) <= FIT_FRACTION_ERROR
+    assert result.check.deviation_max <= DEVIATION_SHARE * spec.tolerance
 
 
 def test_iwp_cut_planes_keep_crossings_away_from_box_corners():

@@ -48,6 +48,7 @@ BAD = [
     (["--type", "P", "--porosity", "0.3"], "one piece with open pores"),
     (["--type", "G", "--porosity", "0.5", "--cell-size", "-1"], "--cell-size must be from 0.001 to 10000 mm"),
     (["--type", "G", "--porosity", "0.5", "--cell-size", "0"], "--cell-size must be from 0.001 to 10000 mm"),
+    (["--type", "G", "--porosity", "0.5", "--cell-size", "-1e-3"], "--cell-size must be from 0.001 to 10000 mm"),
     (["--type", "G", "--porosity", "0.5", "--cells", "0"], "--cells must be whole numbers from 1"),
     (["--equation", "cos(X", "--porosity", "0.5"], "not a valid expression"),
     (["--equation", "os.system('x')", "--porosity", "0.5"], "not allowed"),

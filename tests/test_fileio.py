@@ -40,6 +40,16 @@ def test_disk_full_is_one_line_exit_1_and_nothing_left(tmp_path, monkeypatch, ca
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_failed_write_leaves_the_existing_output_as_it_was(tmp_path, monkeypatch, capsys):
+    """The work is done and the write fails (disk full): yesterday's file is still there, whole."""
+    out = tmp_path / "x.stl"
+    out.write_text("yesterday's mesh")
+    _disk_full(monkeypatch)
+    assert cli.main([*STL, "-o", str(out)]) == 1
+    assert "nothing written" in capsys.readouterr().err
+    assert out.read_text() == "yesterday's mesh" and [p.name for p in tmp_path.iterdir()] == ["x.stl"]
+
+
 def test_a_writer_that_reports_success_but_writes_nothing_is_caught(tmp_path):
     """gmsh on a full disk: no error, an empty file. The check before the rename refuses it."""
     target = tmp_path / "m.inp"

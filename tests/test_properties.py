@@ -31,7 +31,10 @@ def _run(argv: list[str]) -> tuple[int, str, list[str]]:
     with tempfile.TemporaryDirectory() as folder:
         err = io.StringIO()
         with redirect_stdout(io.StringIO()), redirect_stderr(err):
-            rc = cli.main([a.replace("{out}", folder) for a in argv])
+            try:
+                rc = cli.main([a.replace("{out}", folder) for a in argv])
+            except SystemExit as exc:  # argparse's own usage errors
+                rc = exc.code
         return rc, err.getvalue(), sorted(p.name for p in Path(folder).iterdir())
 
 
@@ -41,6 +44,7 @@ def _run(argv: list[str]) -> tuple[int, str, list[str]]:
        cells=st.sampled_from([1, 1, 2, 0, 51]), share=st.sampled_from(TOLERANCE_SHARES))
 @example(kind="diamond", network="sheet", porosity=0.7, cell_size=0.01, cells=2, share=0.05)
 @example(kind="primitive", network="solid", porosity=0.6, cell_size=100.0, cells=1, share=0.01)
+@example(kind="primitive", network="sheet", porosity=0.0, cell_size=1e-9, cells=1, share=-1.0)  # --tolerance -1e-09
 def test_any_lattice_input_is_a_valid_result_or_a_one_line_refusal(kind, network, porosity, cell_size,
                                                                    cells, share):
     command = "unitcell" if cells == 1 else "lattice"
