@@ -22,8 +22,9 @@ GRID = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0
 FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2)]
 SLOW = [case for case in GRID if case not in FAST] + [("iwp", 0.9, (2, 2, 1))]
 # builds whose first fit the independent check sends back (measured 2026-12-14): P 0.5's first
-# fit kept 0.4 of the tolerance by its own probes but the check found a face at 0.54 (> 0.5)
-REFITS = {("primitive", 0.5, 1): 2}
+# fit kept 0.4 of the tolerance by its own probes but the check found a face at 0.54 (> 0.5);
+# a lattice has its cell's fits
+REFITS = {("primitive", 0.5): 2}
 
 
 def _check_case(name, porosity, cells, tmp_path, tolerance=None, first_fit=True):
@@ -38,7 +39,7 @@ def _check_case(name, porosity, cells, tmp_path, tolerance=None, first_fit=True)
     # them shows as a refit), the independent check finds every face within DEVIATION_SHARE of
     # the tolerance and the volume (with the dropped corner fragments) within FIT_FRACTION_ERROR
     if first_fit:
-        assert result.fit_attempts == REFITS.get((name, porosity, cells), 1), (result.fit_attempts, result.fit_share)
+        assert result.fit_attempts == REFITS.get((name, porosity), 1), (result.fit_attempts, result.fit_share)
     assert abs((c.volume + sum(result.dropped_fragments)) / spec.box_volume - spec.volume_fraction) <= FIT_FRACTION_ERROR
     assert c.deviation_max is not None and c.deviation_max <= DEVIATION_SHARE * spec.tolerance
     assert c.deviation_points > 1000

@@ -161,6 +161,10 @@ DEFAULT_PLANES: dict[str, tuple[tuple[float, ...], ...]] = {
 FALLBACK_BOXES = 8  # uniform boxes per axis tried when no plane set of the type gives disks
 
 
+# what a user can do when the cell does not cut into disks (the CLI has no --boxes option)
+MORE_BOXES = "more boxes per cell (build_brep(spec, boxes=N)) may help, or make an STL (tpms-cad stl)"
+
+
 def cut_planes(spec: LatticeSpec, boxes: int | None = None) -> tuple[tuple[float, ...], ...]:
     """The type's candidate cut-plane sets, or `boxes` uniform ones."""
     if boxes:
@@ -448,7 +452,7 @@ def _trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
             for contour in find_contours(arr, s):
                 if np.allclose(contour[0], contour[-1]) and len(contour) > 2:
                     raise ValidationError(
-                        f"a closed level curve lies inside box face {face}; use more boxes per cell")
+                        f"a closed level curve lies inside box face {face}; " + MORE_BOXES)
                 start = _endpoint_ref(sk, li, face, contour[0])
                 end = _endpoint_ref(sk, li, face, contour[-1])
                 found.append((face, li, start, end, _face_point(sk, face, contour)))
@@ -554,7 +558,7 @@ def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
             if count != len(loops):
                 raise ValidationError(
                     f"box {box} level {li}: {count} surface pieces but {len(loops)} boundary loops "
-                    "(a piece that is not a disk); use more boxes per cell")
+                    "(a piece that is not a disk); " + MORE_BOXES)
             tree = cKDTree(verts)
             taken = set()
             for loop in loops:
@@ -571,7 +575,7 @@ def _find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
     for (box, li, loop, verts, nrm), axis in zip(pending, axes):
         cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
         if cone > 80.0:
-            raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; use more boxes per cell")
+            raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; " + MORE_BOXES)
         sk.charts.append(Chart(box, li, loop, axis, cone, verts, nrm))
 
 
