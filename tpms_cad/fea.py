@@ -57,6 +57,9 @@ class FeaResult:
     solver: str
     iterations: int | None = None
     seconds: dict[str, float] = field(default_factory=dict)
+    mesh_size: float | None = None  # gmsh's largest element size (mm), when fea meshed the body
+    curvature_elements: int | None = None  # gmsh's elements per 2 pi of curvature radius
+    sicn_min: float | None = None  # worst element quality of that mesh
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -78,24 +81,54 @@ def material(name: str | None = None, youngs: float | None = None, poisson: floa
     return float(youngs), float(poisson)
 
 
+def hashin_shtrikman_upper(relative_density: float, youngs: float, poisson: float) -> float:
+    """Hashin-Shtrikman upper bound on E / E_s of an isotropic porous solid of that solid
+    fraction (voids as the second phase): no lattice of the solid may be stiffer (DESIGN.md)."""
+    rho = float(relative_density)
+    if not 0.0 < rho <= 1.0:
+        raise InputError(f"relative density must be in (0, 1], got {relative_density}")
+    K, G = youngs / (3 * (1 - 2 * poisson)), youngs / (2 * (1 + poisson))
+    Ku = K + (1 - rho) / (-1 / K + 3 * rho / (3 * K + 4 * G))
+    Gu = G + (1 - rho) / (-1 / G + 6 * rho * (K + 2 * G) / (5 * G * (3 * K + 4 * G)))
+    return 9 * Ku * Gu / (3 * Ku + Gu) / youngs
+
+
 def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, strain: float = 0.01,
                   size: float | None = None, order: int = 2, cell_size: float | None = None,
                   solver: str = "auto", vtu: str | os.PathLike | None = None,
                   progress: Progress | None = None) -> FeaResult:
-    """Mesh a STEP solid with gmsh and compress it along z (see the module docstring)."""
+    """Mesh a STEP solid with gmsh and compress it along z (see the module docstring).
+
+    A size other than the default refines (or coarsens) the curvature sizing with it
+    (curvature_elements), so that a smaller size is a finer mesh everywhere: with the
+    curvature count fixed, size 0.08 gave a gyroid cell fewer tets than 0.1 (7715 vs 8487)."""
     from .femesh import tet_mesh
 
     _check_strain(strain)
     progress = progress or Progress.quiet()
+    curvature = curvature_elements(size, cell_size)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="tpms-cad-fea-") as tmp:
         msh = Path(tmp) / "body.msh"
-        tet_mesh(step_path, msh, size=size, order=order, cell_size=cell_size, progress=progress)
+        mesh = tet_mesh(step_path, msh, size=size, order=order, cell_size=cell_size, curvature=curvature,
+                        progress=progress)
         points, tets = read_tets(msh, ("tetra10",) if order == 2 else ("tetra",))
     meshed = time.perf_counter() - t0
     result = compress(points, tets, youngs, poisson, strain, solver=solver, vtu=vtu, progress=progress)
     result.seconds = {"mesh": meshed, **result.seconds}
+    result.mesh_size, result.curvature_elements, result.sicn_min = mesh.size, curvature, mesh.sicn_min
     return result
+
+
+def curvature_elements(size: float | None, cell_size: float | None) -> int:
+    """gmsh's elements per 2 pi of curvature radius for an element size: the mesher's default
+    (femesh.CURVATURE_ELEMENTS) at the default size, scaled by default size / size otherwise
+    (without a cell size there is no default size to scale from)."""
+    from .femesh import CURVATURE_ELEMENTS, DEFAULT_SIZE_PER_CELL
+
+    if size is None or not cell_size:
+        return CURVATURE_ELEMENTS
+    return max(1, round(CURVATURE_ELEMENTS * DEFAULT_SIZE_PER_CELL * cell_size / size))
 
 
 @dataclass
