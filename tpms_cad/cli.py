@@ -349,7 +349,8 @@ def _cmd_fea(args: argparse.Namespace) -> int:
         if args.solver == "calculix":
             return _fea_in_calculix(args, step, Path(tmp), design, E, nu, cell_size, progress, t0)
         fea = compress_step(step, E, nu, strain=args.strain, size=args.size, order=args.order,
-                            cell_size=cell_size, solver=args.solver, vtu=args.vtu, progress=progress)
+                            cell_size=cell_size, solver=args.solver, vtu=args.vtu, progress=progress,
+                            force=args.force)
     out = {"design": design, **fea.as_dict(), "wall_seconds": time.perf_counter() - t0}
     if args.json:
         print(json.dumps(out, indent=2, default=str))
@@ -371,7 +372,7 @@ def _fea_in_calculix(args, step, folder: Path, design, E: float, nu: float, cell
     from dataclasses import asdict
 
     from .deck import Compression
-    from .fea import _check_strain, calculix, ccx_path
+    from .fea import _check_strain, calculix, ccx_path, curvature_elements
     from .femesh import tet_mesh
 
     ccx_path()
@@ -380,7 +381,8 @@ def _fea_in_calculix(args, step, folder: Path, design, E: float, nu: float, cell
     _check_strain(args.strain)
     deck = folder / "job.inp"
     mesh = tet_mesh(step, deck, size=args.size, order=args.order, cell_size=cell_size, progress=progress,
-                    load=Compression(E, nu, args.strain))
+                    curvature=curvature_elements(args.size, cell_size), force=args.force, memory_force=args.force,
+                    load=Compression(E, nu, args.strain), straighten=True)
     progress.step(f"CalculiX: {mesh.elements} tetrahedra")
     r = calculix(deck, E, args.strain)
     out = {"design": design, "solver": "calculix", "youngs": E, "poisson": nu, "strain": args.strain,
@@ -660,6 +662,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "compression deck in CalculiX's ccx instead (a cross-check)")
     p.add_argument("--vtu", help="write displacement and von Mises stress for ParaView")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--force", action="store_true", help="solve even on a mesh below the quality bar (SICN 0.1) "
+                   "or past the memory estimate")
     _add_common(p)
     p.set_defaults(func=_cmd_fea)
 

@@ -60,6 +60,7 @@ class FeaResult:
     mesh_size: float | None = None  # gmsh's largest element size (mm), when fea meshed the body
     curvature_elements: int | None = None  # gmsh's elements per 2 pi of curvature radius
     sicn_min: float | None = None  # worst element quality of that mesh
+    straight_sided: bool | None = None  # quadratic tets with straight edges: the curved ones failed SICN 0.1
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -96,12 +97,15 @@ def hashin_shtrikman_upper(relative_density: float, youngs: float, poisson: floa
 def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, strain: float = 0.01,
                   size: float | None = None, order: int = 2, cell_size: float | None = None,
                   solver: str = "auto", vtu: str | os.PathLike | None = None,
-                  progress: Progress | None = None) -> FeaResult:
+                  progress: Progress | None = None, force: bool = False) -> FeaResult:
     """Mesh a STEP solid with gmsh and compress it along z (see the module docstring).
 
     A size other than the default refines (or coarsens) the curvature sizing with it
     (curvature_elements), so that a smaller size is a finer mesh everywhere: with the
-    curvature count fixed, size 0.08 gave a gyroid cell fewer tets than 0.1 (7715 vs 8487)."""
+    curvature count fixed, size 0.08 gave a gyroid cell fewer tets than 0.1 (7715 vs 8487).
+    Quadratic tets that fail the SICN bar curved are straightened (femesh.tet_mesh's straighten;
+    result.straight_sided) before giving up. force: solve on a mesh below the quality bar, and
+    past the memory estimates."""
     from .femesh import tet_mesh
 
     _check_strain(strain)
@@ -111,12 +115,14 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
     with tempfile.TemporaryDirectory(prefix="tpms-cad-fea-") as tmp:
         msh = Path(tmp) / "body.msh"
         mesh = tet_mesh(step_path, msh, size=size, order=order, cell_size=cell_size, curvature=curvature,
-                        progress=progress)
+                        force=force, memory_force=force, progress=progress, straighten=True)
         points, tets = read_tets(msh, ("tetra10",) if order == 2 else ("tetra",))
     meshed = time.perf_counter() - t0
-    result = compress(points, tets, youngs, poisson, strain, solver=solver, vtu=vtu, progress=progress)
+    result = compress(points, tets, youngs, poisson, strain, solver=solver, vtu=vtu, progress=progress,
+                      memory_force=force)
     result.seconds = {"mesh": meshed, **result.seconds}
     result.mesh_size, result.curvature_elements, result.sicn_min = mesh.size, curvature, mesh.sicn_min
+    result.straight_sided = mesh.straight_sided
     return result
 
 
@@ -209,14 +215,22 @@ def read_tets(path: str | os.PathLike, kinds: tuple[str, ...], file_format: str 
 
 def compress(points: np.ndarray, tets: np.ndarray, youngs: float, poisson: float, strain: float = 0.01,
              solver: str = "auto", vtu: str | os.PathLike | None = None,
-             progress: Progress | None = None) -> FeaResult:
-    """Compress a tetrahedral mesh (4- or 10-node tets in gmsh/meshio node order) along z."""
+             progress: Progress | None = None, memory_force: bool = False) -> FeaResult:
+    """Compress a tetrahedral mesh (4- or 10-node tets in gmsh/meshio node order) along z.
+
+    Refuses (InputError) before assembly a solve whose estimated memory (budget.fea_memory)
+    exceeds what is available, unless memory_force."""
     from skfem import Basis, ElementTetP1, ElementTetP2, ElementVector, asm, condense
     from skfem.models.elasticity import lame_parameters, linear_elasticity
+
+    from .budget import check_memory, fea_memory
 
     _check_strain(strain)
     if solver not in ("auto", "direct", "amg"):
         raise InputError(f"unknown solver '{solver}'; valid: auto, direct, amg")
+    dofs = 3 * len(np.unique(tets))
+    check_memory(fea_memory(dofs, 2 if tets.shape[1] == 10 else 1),
+                 f"a compression solve of {dofs} unknowns", memory_force)
     progress = progress or Progress.quiet()
     times: dict[str, float] = {}
     t0 = time.perf_counter()

@@ -52,6 +52,7 @@ class VolumeMesh:
     poor_elements: int  # SICN below MIN_SICN
     mesh_volume: float
     groups: dict[str, int] = field(default_factory=dict)  # physical group -> node count
+    straight_sided: bool = False  # order 2 with mid-edge nodes on straight edges (tet_mesh's straighten)
     notes: list[str] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
 
@@ -120,7 +121,7 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
              order: int = 1, cell_size: float | None = None, curvature: int = CURVATURE_ELEMENTS,
              min_sicn: float = MIN_SICN,
              force: bool = False, memory_force: bool = False, progress: Progress | None = None,
-             load: "Compression | None" = None) -> VolumeMesh:
+             load: "Compression | None" = None, straighten: bool = False) -> VolumeMesh:
     """Mesh a STEP solid with tetrahedra and write .msh / .inp / .vtu (atomically).
 
     size defaults to 0.1 x cell_size (from the argument, else the smaller of the box's x and y
@@ -128,7 +129,11 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
     curvature radius), which keeps thin, curved sheets' volume. Raises ValidationError, writing nothing, if an element is inverted or the worst
     SICN is below min_sicn, unless force; an InputError before meshing if the estimated
     memory exceeds what is available, unless memory_force. An .inp gets a *HEADING with the STEP
-    header's design parameters (no paths) and, given a load, the compression test of deck.py."""
+    header's design parameters (no paths) and, given a load, the compression test of deck.py.
+    straighten (order 2): if the curved quadratic tets fail the SICN bar, put every mid-edge node
+    on its straight edge instead (the linear mesh's quality, a polyhedral boundary), noted in the
+    result, rather than refuse: gmsh's curving flattens a few tets on thin sheets (2x2x2 gyroid
+    0.5: 7 tets below 0.1; diamond 0.5 inverted) whose linear mesh passes (SICN >= 0.18)."""
     progress = progress or Progress.quiet()
     out = Path(output)
     if out.suffix.lower() not in MESH_SUFFIXES:
@@ -195,6 +200,17 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
             raise ValidationError(f"gmsh made elements of types {list(etypes)}, expected tetrahedra only")
         tags = etags[0]
         sicn = np.asarray(gmsh.model.mesh.getElementQualities(tags, "minSICN"))
+        straightened = None
+        if order == 2 and straighten and sicn.min() < min_sicn:
+            straightened = (int((sicn < min_sicn).sum()), float(sicn.min()))
+            progress.step("gmsh: straight-sided second-order elements (the curved ones failed the SICN bar)")
+            gmsh.option.setNumber("Mesh.SecondOrderLinear", 1)
+            with c_stdout_silenced():
+                gmsh.model.mesh.setOrder(1)
+                gmsh.model.mesh.setOrder(2)
+            etypes, etags, enodes = gmsh.model.mesh.getElements(3)
+            tags = etags[0]
+            sicn = np.asarray(gmsh.model.mesh.getElementQualities(tags, "minSICN"))
         gamma = np.asarray(gmsh.model.mesh.getElementQualities(tags, "gamma"))
         node_tags, coords, _ = gmsh.model.mesh.getNodes()
         points = np.zeros((int(node_tags.max()) + 1, 3))
@@ -214,6 +230,10 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         )
         if not (bottom and top):
             result.notes.append("no planar faces normal to z: no 'top' / 'bottom' plate groups")
+        if straightened:
+            result.straight_sided = True
+            result.notes.append(f"curved quadratic tets had {straightened[0]} below SICN {min_sicn:g} (min "
+                                f"{straightened[1]:.3g}): mid-edge nodes put on the straight edges")
         failed = mesh_failures(result, min_sicn)
         if failed and not force:
             raise ValidationError(f"the mesh failed its checks ({'; '.join(failed)}); nothing written "
