@@ -75,3 +75,40 @@ def test_fea_a_scaled_cell_with_a_scaled_mesh_has_the_same_modulus(tmp_path):
     three = compress_step(_cell_step(tmp_path, "gyroid", 0.7, 3.0), E_TI, NU_TI, 0.01, cell_size=3.0)
     assert three.e_ratio == pytest.approx(one.e_ratio, rel=0.01)
     assert three.reaction == pytest.approx(9 * one.reaction, rel=0.01)
+
+
+def test_fea_refuses_a_solve_past_the_memory_limit(monkeypatch):
+    """Like the mesh guard: an estimate above the limit is a one-line InputError before any
+    assembly; memory_force runs it (a unit cube of six linear tets, so the run is instant)."""
+    import numpy as np
+
+    from tpms_cad.budget import LIMIT_ENV, fea_memory
+    from tpms_cad.errors import InputError
+    from tpms_cad.fea import compress
+
+    points = np.array([[v & 1, v >> 1 & 1, v >> 2 & 1] for v in range(8)], dtype=float)
+    tets = np.array([[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]])
+    monkeypatch.setenv(LIMIT_ENV, str(fea_memory(24, 1) / 2))
+    with pytest.raises(InputError, match="a compression solve of 24 unknowns needs about"):
+        compress(points, tets, E_TI, NU_TI)
+    assert compress(points, tets, E_TI, NU_TI, memory_force=True).dofs == 24
+    monkeypatch.setenv(LIMIT_ENV, str(fea_memory(24, 1) * 2))
+    assert compress(points, tets, E_TI, NU_TI).e_ratio == pytest.approx(1.0)  # a solid cube is the material
+
+
+@pytest.mark.slow
+def test_fea_straight_sided_quadratic_tets_cost_little(tmp_path):
+    """fea falls back to straight-sided quadratic tets where gmsh's curved ones fail SICN 0.1 (most
+    of the 2x2x2 grid): on the gyroid 0.7 cell, whose curved mesh passes, the straight-sided one
+    (the same tets) gives E_eff within 1 % and passes the bar."""
+    from tpms_cad.fea import compress, read_tets
+    from tpms_cad.femesh import tet_mesh
+
+    step = _cell_step(tmp_path, "gyroid", 0.7)
+    curved = compress_step(step, E_TI, NU_TI, 0.01, cell_size=1.0)
+    assert not curved.straight_sided
+    mesh = tet_mesh(step, tmp_path / "s.msh", order=2, cell_size=1.0, straighten=True, min_sicn=1.0, force=True)
+    assert mesh.straight_sided and mesh.sicn_min > 0.1 and mesh.elements == curved.elements
+    straight = compress(*read_tets(tmp_path / "s.msh", ("tetra10",)), E_TI, NU_TI, 0.01)
+    print(f"curved {curved.e_ratio:.5f} straight {straight.e_ratio:.5f}")
+    assert straight.e_ratio == pytest.approx(curved.e_ratio, rel=0.01)

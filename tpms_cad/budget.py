@@ -22,6 +22,10 @@ GMSH_BASE_BYTES = 385e6  # gmsh and OCC loaded, the STEP imported
 GMSH_BYTES_PER_TET = 0.8e3  # gmsh's tets with their nodes, qualities, the written file
 GMSH_BYTES_PER_TRIANGLE = 1e3  # the surface mesh the volume is grown from
 TETS_PER_TRIANGLE = 2.5  # thin sheets: the volume mesh is a few layers under the surface mesh
+FEA_BASE_BYTES = 700e6  # Python, OCC, gmsh, scikit-fem loaded: a 1-cell P2 solve (48k unknowns) peaked at 1.12 GB
+# assembly (COO triplets, then CSR), the AMG hierarchy, von Mises; fitted on P2 runs of 48k-1.19M unknowns
+# (docs/memory.md), used for P1 too until measured (P1 has fewer unknowns per tet, more matrix per unknown)
+FEA_BYTES_PER_DOF = {2: 10e3, 1: 10e3}
 LIMIT_ENV = "TPMS_CAD_MEMORY_LIMIT"  # bytes; overrides the memory available
 
 
@@ -95,3 +99,9 @@ def tet_memory(solid_volume: float, size: float, triangles: float) -> float:
 def surface_triangles(area: float, size: float) -> float:
     """Triangles of edge `size` covering area (mm^2): a floor, before curvature refines them."""
     return area / (0.433 * size**2)
+
+
+def fea_memory(dofs: float, order: int = 2) -> float:
+    """Peak bytes of `fea` (whole command) for a solve of that many unknowns: the assembled
+    matrix and the solver's hierarchy grow with the unknowns (fitted on docs/fea_grid.md's rows)."""
+    return FEA_BASE_BYTES + FEA_BYTES_PER_DOF[order] * dofs
