@@ -28,13 +28,19 @@ TYPES = {"primitive": "P", "gyroid": "G", "diamond": "D", "iwp": "I-WP"}
 E_S, NU = MATERIALS["ti6al4v"]
 
 
-def run_grid(types: list[str], porosities: list[float], cells: int, extra: list[str], cache: Path | None) -> list[dict]:
+def run_grid(types: list[str], porosities: list[float], cells: int, extra: list[str], cache: Path | None,
+             stop: float | None = None) -> list[dict]:
+    """Every case in order; after `stop` (time.time()) the cases not recorded yet are rows that
+    say they were not run, so a page with a deadline still shows the whole grid."""
     rows = []
     for name in types:
         for p in porosities:
             record = cache / f"{name}_{p:g}_{cells}.json" if cache else None
             if record and record.is_file():
                 row = json.loads(record.read_text())
+            elif stop is not None and time.time() > stop:
+                row = {"type": name, "porosity": p, "ok": False, "error": "not run: the run's time was up (--stop-at)",
+                       "wall_s": 0.0, "peak_mb": 0.0}
             else:
                 row = run(["fea", "--type", name, "--porosity", f"{p:g}", "--cells", str(cells), *extra])
                 row.update(type=name, porosity=p)
@@ -106,8 +112,8 @@ def page(rows: list[dict], fits: dict, bad: list[str], header: list[str], png: s
              "bound is the stiffest any isotropic porous solid of that ρ can be (`fea.hashin_shtrikman_upper`). "
              f"{len(ok)} of {len(rows)} cases ran; a case that refused to mesh or failed says why. *edges*: "
              "quadratic tets curved onto the geometry, or straight where gmsh's curved ones fail SICN 0.1 "
-             "(`fea` then straightens every mid-edge node; the same tets; on the gyroid 0.7 cell that moves E_eff "
-             "by under 1 %: `test_fea_straight_sided_quadratic_tets_cost_little`).", "",
+             "(`fea` then straightens every mid-edge node; the same tets; on the gyroid 0.7 cell that raises E_eff "
+             "by 1.2 %: `test_fea_straight_sided_quadratic_tets_cost_little`).", "",
              f"![E_eff / E_s against relative density]({png})", "",
              "| type | porosity | E_eff / E_s | E_eff (MPa) | ρ | HS bound | E / HS | von Mises max / p99 (MPa) "
              "| tets | edges | unknowns | SICN min | wall (s) | peak memory (GB) |",
@@ -137,16 +143,27 @@ def main() -> int:
     ap.add_argument("--size", type=float, help="element size in mm (default: fea's, 0.1 x cell size)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "fea_grid.md"))
     ap.add_argument("--cache", help="folder for each case's record (a re-run skips recorded cases)")
+    ap.add_argument("--stop-at", help="UTC time HH:MM after which no new case starts (the rest: 'not run')")
     args = ap.parse_args()
     if args.cells < 1 or any(not 0 < p < 1 for p in args.porosity):
         print("error: --cells must be >= 1 and porosities in (0, 1)", file=sys.stderr)
         return 2
+    stop = None
+    if args.stop_at:
+        from datetime import datetime, timezone
+
+        try:
+            hh, mm = (int(x) for x in args.stop_at.split(":"))
+            stop = datetime.now(timezone.utc).replace(hour=hh, minute=mm, second=0, microsecond=0).timestamp()
+        except ValueError:
+            print(f"error: --stop-at must be HH:MM (UTC), got {args.stop_at!r}", file=sys.stderr)
+            return 2
     cache = Path(args.cache) if args.cache else None
     if cache:
         cache.mkdir(parents=True, exist_ok=True)
     extra = ["--size", f"{args.size:g}"] if args.size else []
     state, t0 = machine(), time.perf_counter()
-    rows = run_grid(args.types, args.porosity, args.cells, extra, cache)
+    rows = run_grid(args.types, args.porosity, args.cells, extra, cache, stop)
     bad = checks(rows)
     fits = gibson_ashby([r for r in rows if r["ok"]])
     out = Path(args.out)
