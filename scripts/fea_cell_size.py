@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from fea_runs import ROOT, TITLE, edges, machine, provenance, run, save_png, write
+from fea_runs import ROOT, TITLE, cost, edges, failed_row, machine, provenance, run, save_png, write
 
 SPREAD = 0.01  # E_eff / E_s of a scaled cell with a scaled mesh: the same to this
 
@@ -102,11 +102,11 @@ def page(rows: list[dict], header: list[str], png: str, name: str, porosity: flo
     for r in rows:
         head = f"| {r['cell']:g} | {r['policy']}{', ' + edges(r) + ' edges' if r['ok'] else ''} | `{r['command']}` "
         if not r["ok"]:
-            lines.append(head + f"| **failed**: {r['error']} |" + " |" * 6 + f" {r['wall_s']:.0f} | {r['peak_mb'] / 1024:.2f} |")
+            lines.append(failed_row(head, r, 6))
             continue
         lines.append(head + f"| {r['e_ratio']:.5f} | {r['e_eff']:.1f} | {r['reaction']:.4g} | {r['elements']} | {r['dofs']} "
                      f"| {r['von_mises_max']:.0f} / {r['von_mises_p99']:.0f} | {r['vm_same_force']:.4g} "
-                     f"| {r['wall_s']:.0f} | {r['peak_mb'] / 1024:.2f} |")
+                     + cost(r))
     lines += ["", (f"Scaled meshes: E_eff / E_s spreads by {100 * s:.3f} % over L (bar: {100 * SPREAD:g} %)." if s is not None
                    else "Scaled meshes: fewer than two cases ran."), ""]
     return "\n".join(lines)

@@ -19,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-from fea_runs import ROOT, TITLE, edges, machine, provenance, run, save_png, write
+from fea_runs import ROOT, TITLE, cost, edges, failed_row, machine, provenance, run, save_png, write
 
 from tpms_cad.fea import MATERIALS, hashin_shtrikman_upper
 from tpms_cad.study import gibson_ashby
@@ -121,12 +121,11 @@ def page(rows: list[dict], fits: dict, bad: list[str], header: list[str], png: s
     for r in rows:
         head = f"| {TYPES.get(r['type'], r['type'])} | {r['porosity']:.1f} "
         if not r["ok"]:
-            lines.append(head + f"| **failed**: {r['error']} | | | | | | | | | | {r['wall_s']:.0f} | {r['peak_mb'] / 1024:.2f} |")
+            lines.append(failed_row(head, r, 9))
             continue
         lines.append(head + f"| {r['e_ratio']:.4f} | {r['e_eff']:.0f} | {r['relative_density']:.4f} | {r['hs_upper']:.4f} "
                      f"| {r['e_ratio'] / r['hs_upper']:.2f} | {r['von_mises_max']:.0f} / {r['von_mises_p99']:.0f} "
-                     f"| {r['elements']} | {edges(r)} | {r['dofs']} | {r['sicn_min']:.3f} | {r['wall_s']:.0f} "
-                     f"| {r['peak_mb'] / 1024:.2f} |")
+                     f"| {r['elements']} | {edges(r)} | {r['dofs']} | {r['sicn_min']:.3f} " + cost(r))
     lines += ["", "Gibson–Ashby fits E / E_s = C ρⁿ (least squares in log–log over the cases that ran, "
               "`study.gibson_ashby`):", "", "| type | C | n | cases |", "|---|---|---|---|"]
     lines += [f"| {TYPES.get(k, k)} | {f['C']:.3f} | {f['n']:.2f} | {f['cases']} |" for k, f in fits.items()]

@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from fea_runs import ROOT, TITLE, edges, machine, provenance, run, save_png, write
+from fea_runs import ROOT, TITLE, cost, edges, failed_row, machine, provenance, run, save_png, write
 
 
 def run_study(name: str, porosity: float, max_n: int, p2_max_n: int) -> list[dict]:
@@ -69,7 +69,7 @@ def page(rows: list[dict], header: list[str], png: str, name: str, porosity: flo
     for r in rows:
         head = f"| {r['n']} | P{r['order']}{' (' + edges(r) + ' edges)' if r['ok'] and r['order'] == 2 else ''} | `{r['command']}` "
         if not r["ok"]:
-            lines.append(head + f"| **failed**: {r['error']} |" + " |" * 7 + f" {r['wall_s']:.0f} | {r['peak_mb'] / 1024:.2f} |")
+            lines.append(failed_row(head, r, 7))
             continue
         prev = by.get((r["n"] - 1, r["order"]))
         change = f"{100 * (r['e_eff'] / prev['e_eff'] - 1):+.2f} %" if prev else "—"
@@ -77,7 +77,7 @@ def page(rows: list[dict], header: list[str], png: str, name: str, porosity: flo
         ratio = f"{r['e_eff'] / p2['e_eff']:.3f}" if r["order"] == 1 and p2 else "—"
         lines.append(head + f"| {r['e_eff']:.1f} | {r['e_ratio']:.5f} | {change} | {ratio} | {r['relative_density']:.4f} "
                      f"| {r['elements']} | {r['dofs']} | {r['von_mises_max']:.0f} / {r['von_mises_p99']:.0f} "
-                     f"| {r['wall_s']:.0f} | {r['peak_mb'] / 1024:.2f} |")
+                     + cost(r))
     ratios = [by[(n, 1)]["e_eff"] / by[(n, 2)]["e_eff"] for n in range(1, 6) if (n, 1) in by and (n, 2) in by]
     if ratios:
         lines += ["", "P1 / P2 where both orders ran: " + ", ".join(f"{x:.3f}" for x in ratios)

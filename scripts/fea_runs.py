@@ -61,6 +61,16 @@ def edges(row: dict) -> str:
     return "straight" if row.get("straight_sided") else "curved"
 
 
+def cost(row: dict) -> str:
+    """The table's last two cells: the command's wall time (s) and peak memory (GB)."""
+    return f"| {row['wall_s']:.0f} | {row['peak_mb'] / 1024:.2f} |"
+
+
+def failed_row(head: str, row: dict, blanks: int) -> str:
+    """A table row for a case that failed: its error, `blanks` empty cells, then its cost."""
+    return head + f"| **failed**: {row['error']} " + "| " * blanks + cost(row)
+
+
 def machine() -> dict:
     """What the numbers ran on, and how busy it was (another engineer shares the machine)."""
     mem_gb = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
