@@ -1,13 +1,18 @@
-"""Python entry points: TPMS unit cells and lattices as build123d solids.
+"""The use cases the command line and the study share: build, judge, write.
 
     import tpms_cad
     cell = tpms_cad.unit_cell("diamond", porosity=0.6)           # build123d Solid
     grid = tpms_cad.lattice("gyroid", porosity=0.7, cells=2)     # 2x2x2
     tpms_cad.export_step(grid, "lattice.step")
+
+build_brep and build_stl return a result that knows its own failures and report;
+write_outputs writes a result's files all together or none. The CLI parses, calls these, prints.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -23,6 +28,7 @@ from .spec import LatticeSpec, make_spec
 from .verify import BrepCheck, check_brep, judge
 
 if TYPE_CHECKING:
+    import trimesh
     from build123d import Compound, Solid
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
@@ -141,8 +147,9 @@ def _build(type: str | None, cells, **kw) -> Solid | Compound:
     force = kw.pop("force", False)
     spec = make_spec(type, cells=cells, **kw)
     result = build_brep(spec, keep_fragments=keep)
-    if result.failures() and not force:
-        raise ValidationError("; ".join(result.failures()))
+    failed = result.failures()
+    if failed and not force:
+        raise ValidationError("; ".join(failed))
     return result.shape
 
 
@@ -161,3 +168,169 @@ def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 
     """An N x N x N (or NX x NY x NZ) lattice; the cell's fitted geometry is reused by translation."""
     return _build(type, cells, porosity=porosity, level=level, network=network, cell_size=cell_size,
                   tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force)
+
+
+@dataclass
+class StlResult:
+    """A capped triangle mesh of the lattice and what was measured about it."""
+
+    spec: LatticeSpec
+    mesh: trimesh.Trimesh
+    notes: list[str]
+    quality_before: dict
+    quality_after: dict | None  # after optimize (pymeshlab), else None
+    bodies: int
+    seconds: float
+
+    @property
+    def target_volume(self) -> float:
+        return self.spec.volume_fraction * self.spec.box_volume
+
+    def failures(self) -> list[str]:
+        """What a printable mesh must be and this one is not (empty when it is good)."""
+        failed = [name for name, ok in (("watertight", self.mesh.is_watertight),
+                                        ("winding_consistent", self.mesh.is_winding_consistent)) if not ok]
+        if self.mesh.volume <= 0:
+            failed.append("positive volume")
+        return failed
+
+    def report(self) -> dict:
+        out = {"spec": self.spec.describe(), "notes": list(self.notes), "quality_before": self.quality_before}
+        if self.quality_after is not None:
+            out["quality_after"] = self.quality_after
+        volume = float(self.mesh.volume)
+        out.update(triangles=len(self.mesh.faces), watertight=bool(self.mesh.is_watertight),
+                   winding_consistent=bool(self.mesh.is_winding_consistent), bodies=self.bodies,
+                   volume=volume, target_volume=self.target_volume, volume_error=volume / self.target_volume - 1.0,
+                   seconds=self.seconds)
+        return out
+
+
+def build_stl(spec: LatticeSpec, resolution: int = 48, optimize: bool = False, keep_fragments: bool = False,
+              progress: Progress | None = None) -> StlResult:
+    """The capped, watertight triangle mesh of spec's lattice (marching cubes on `resolution`
+    samples per cell, vertices projected onto the level surfaces), measured.
+
+    Args:
+        spec: what to mesh (make_spec).
+        resolution: samples per cell edge, 8 to 400.
+        optimize: also repair and remesh isotropically with pymeshlab (edge 1.2 voxels, within
+            spec.tolerance of the input).
+        keep_fragments: keep the small corner pieces a periodic cut leaves (dropped and noted
+            otherwise).
+    Returns:
+        StlResult; its failures() say whether it is printable (watertight, consistent winding,
+        positive volume).
+    Raises:
+        InputError: resolution out of range.
+    """
+    from .errors import InputError
+    from .mesh import capped_mesh
+    from .meshopt import optimize_mesh, triangle_quality
+
+    if not 8 <= resolution <= 400:
+        raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {resolution}")
+    progress = progress or Progress.quiet()
+    t0 = time.perf_counter()
+    result = capped_mesh(spec, resolution, keep_fragments=keep_fragments, progress=progress)
+    mesh = result.mesh
+    before, after = triangle_quality(mesh).as_dict(), None
+    if optimize:
+        progress.step("repair and isotropic remeshing (pymeshlab)")
+        mesh = optimize_mesh(mesh, edge_length=1.2 * spec.cell_size / resolution, max_deviation=spec.tolerance)
+        after = triangle_quality(mesh).as_dict()
+    bodies = len(mesh.split(only_watertight=False))
+    return StlResult(spec, mesh, list(result.notes), before, after, bodies, time.perf_counter() - t0)
+
+
+def describe_title(spec: LatticeSpec) -> str:
+    """One line naming the structure, for previews."""
+    return (f"{spec.network} {spec.surface.name}, porosity {spec.porosity:.2f}, "
+            f"{'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm")
+
+
+def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | None = None,
+                  stl: str | os.PathLike | None = None, ascii: bool = False,
+                  preview: str | os.PathLike | None = None, preview_title: str | None = None,
+                  preview_px: int = 800, mesh: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
+                  force: bool = False, progress: Progress | None = None) -> dict:
+    """Write a result's files, all of them or none (each atomically, renamed together at the end).
+
+    Args:
+        result: from build_brep (writes step=) or build_stl (writes stl=, ascii=).
+        preview: a shaded PNG render; preview_title defaults to describe_title(spec).
+        mesh: with a B-rep, also tet-mesh the written STEP with gmsh (.inp, .msh, .vtu).
+        report: the measurements as JSON.
+        force: write a result that failed its own checks (a STEP is flagged in its header),
+            and mesh past the memory estimate.
+    Returns:
+        The result's report with the paths written (and, for a B-rep, the STEP size and time).
+    Raises:
+        ValidationError: the result failed its checks and force is False; nothing is written.
+        InputError: an output that does not fit the result (stl= for a B-rep, step= for a mesh).
+    """
+    from .errors import InputError
+    from .fileio import atomic_output, staged_outputs, staged_path
+    from .preview import render_png
+
+    progress = progress or Progress.quiet()
+    is_brep = isinstance(result, BrepResult)
+    if (stl if is_brep else step) is not None:
+        raise InputError(f"a {'B-rep' if is_brep else 'mesh'} is written as {'STEP' if is_brep else 'STL'}, "
+                         f"not as {'STL' if is_brep else 'STEP'}")
+    if mesh is not None and (not is_brep or step is None):
+        raise InputError("a tet mesh is made from a written STEP: give a B-rep (build_brep) and step=")
+    spec = result.spec
+    out = result.report()
+    failed = result.failures()
+    if failed and not force:
+        if is_brep:
+            raise ValidationError(f"the B-rep failed its checks ({'; '.join(failed)}); nothing written "
+                                  "(--force writes it, flagged)")
+        raise ValidationError(f"mesh failed its checks ({', '.join(failed)}); nothing written (--force writes it)")
+    title = describe_title(spec) if preview_title is None else preview_title
+    with staged_outputs():  # every output appears together or not at all
+        if is_brep and step is not None:
+            _write_step(result, step, failed, out)
+        if not is_brep and stl is not None:
+            from .mesh import write_stl
+
+            write_stl(result.mesh, str(stl), ascii=ascii)
+            out["output"] = str(stl)
+        if preview is not None:
+            progress.step(f"rendering {preview}")
+            if is_brep:
+                from .preview import shape_mesh
+
+                render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * max(spec.cells)), str(preview),
+                           title=title, size_px=preview_px)
+            else:
+                render_png(result.mesh, str(preview), title=title, size_px=preview_px)
+            out["preview"] = str(preview)
+        if mesh is not None:
+            from .femesh import tet_mesh
+
+            out["mesh"] = tet_mesh(staged_path(step), mesh, cell_size=spec.cell_size, memory_force=force,
+                                   progress=progress).as_dict()
+        if report is not None:
+            with atomic_output(report, "w") as fh:
+                json.dump(out, fh, indent=2)
+    if failed and not is_brep:
+        out["flagged"] = failed
+    return out
+
+
+def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], out: dict) -> None:
+    """The B-rep as STEP with the design in its header (and FLAGGED: what failed, if forced)."""
+    from .export import export_step
+
+    spec = result.spec
+    params = spec.describe()
+    if failed:
+        params["FLAGGED"] = "; ".join(failed)
+    t0 = time.perf_counter()
+    size = export_step(result.occ, path, params,
+                       name=f"tpms {spec.surface.name} {spec.network} {'x'.join(map(str, spec.cells))}")
+    out["seconds"]["step_write"] = time.perf_counter() - t0
+    out["step_bytes"] = size
+    out["output"] = str(path)

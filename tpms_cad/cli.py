@@ -20,7 +20,7 @@ from typing import Callable, Sequence
 
 from . import __version__
 from .errors import InputError, ValidationError
-from .fileio import check_writable, staged_outputs, staged_path
+from .fileio import check_writable, staged_outputs
 from .progress import Progress
 from .surfaces import BUILTIN_SURFACES, SURFACE_NAMES
 
@@ -75,21 +75,10 @@ def _spec_from(args: argparse.Namespace, default_cells: int = 1):
     )
 
 
-def _title(spec) -> str:
-    return (f"{spec.network} {spec.surface.name}, porosity {spec.porosity:.2f}, "
-            f"{'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm")
-
-
-def _say(args: argparse.Namespace, text: str) -> None:
-    if not getattr(args, "json", False):
-        print(text)
-
-
 # --- stl ------------------------------------------------------------------------------------
 def _cmd_stl(args: argparse.Namespace) -> int:
+    from .api import build_stl, write_outputs
     from .budget import check_memory, stl_memory
-    from .mesh import capped_mesh, write_stl
-    from .meshopt import optimize_mesh, triangle_quality
 
     check_writable(args.output, (".stl",))
     if args.preview:
@@ -97,68 +86,38 @@ def _cmd_stl(args: argparse.Namespace) -> int:
     if not 8 <= args.resolution <= 400:
         raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {args.resolution}")
     progress = Progress(False if args.quiet else None)
-    t0 = time.perf_counter()
     spec = _spec_from(args)
     check_memory(stl_memory(spec, args.resolution), f"an STL of {'x'.join(map(str, spec.cells))} cells at "
                  f"resolution {args.resolution}", args.force)
-    result = capped_mesh(spec, args.resolution, keep_fragments=args.keep_fragments, progress=progress)
-    mesh = result.mesh
-    report = {"spec": spec.describe(), "notes": list(result.notes)}
-    report["quality_before"] = triangle_quality(mesh).as_dict()
-    if args.optimize:
-        progress.step("repair and isotropic remeshing (pymeshlab)")
-        h = spec.cell_size / args.resolution
-        mesh = optimize_mesh(mesh, edge_length=1.2 * h, max_deviation=spec.tolerance)
-        report["quality_after"] = triangle_quality(mesh).as_dict()
-    target = spec.volume_fraction * spec.box_volume
-    report.update(
-        triangles=len(mesh.faces), watertight=bool(mesh.is_watertight),
-        winding_consistent=bool(mesh.is_winding_consistent), bodies=len(mesh.split(only_watertight=False)),
-        volume=float(mesh.volume), target_volume=target, volume_error=float(mesh.volume / target - 1.0),
-        seconds=time.perf_counter() - t0,
-    )
-    failed = [k for k in ("watertight", "winding_consistent") if not report[k]]
-    if mesh.volume <= 0:
-        failed.append("positive volume")
-    if failed and not args.force:
-        raise ValidationError(f"mesh failed its checks ({', '.join(failed)}); nothing written (--force writes it)")
-    with staged_outputs():  # the STL and its preview appear together or not at all
-        write_stl(mesh, args.output, ascii=args.ascii)
-        report["output"] = args.output
-        if args.preview:
-            from .preview import render_png
-
-            progress.step(f"rendering {args.preview}")
-            render_png(mesh, args.preview, title=_title(spec))
-            report["preview"] = args.preview
-    if failed:
-        report["flagged"] = failed
+    result = build_stl(spec, args.resolution, optimize=args.optimize, keep_fragments=args.keep_fragments,
+                       progress=progress)
+    report = write_outputs(result, stl=args.output, ascii=args.ascii, preview=args.preview, force=args.force,
+                           progress=progress)
     if args.json:
         print(json.dumps(report, indent=2))
-    else:
-        print(f"wrote {args.output}: {report['triangles']} triangles, "
-              f"{'watertight' if report['watertight'] else 'NOT watertight'}, {report['bodies']} body(ies)")
-        print(f"  {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity {spec.porosity:.4f}")
-        print(f"  volume {mesh.volume:.6g} mm^3 (target {target:.6g}, {100 * report['volume_error']:+.3f} %)")
-        q = report["quality_before"]
-        print(f"  triangles: min angle {q['min_angle']:.2f} deg, max aspect {q['max_aspect']:.3g}"
-              + ("" if not args.optimize else
-                 f" -> after --optimize: min angle {report['quality_after']['min_angle']:.2f} deg, "
-                 f"max aspect {report['quality_after']['max_aspect']:.3g}"))
-        for note in report["notes"]:
-            print(f"  note: {note}")
-        if failed:
-            print(f"  FLAGGED: written with --force although it failed: {', '.join(failed)}")
+        return 0
+    failed = report.get("flagged")
+    print(f"wrote {args.output}: {report['triangles']} triangles, "
+          f"{'watertight' if report['watertight'] else 'NOT watertight'}, {report['bodies']} body(ies)")
+    print(f"  {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity {spec.porosity:.4f}")
+    print(f"  volume {report['volume']:.6g} mm^3 (target {report['target_volume']:.6g}, "
+          f"{100 * report['volume_error']:+.3f} %)")
+    q = report["quality_before"]
+    print(f"  triangles: min angle {q['min_angle']:.2f} deg, max aspect {q['max_aspect']:.3g}"
+          + ("" if not args.optimize else
+             f" -> after --optimize: min angle {report['quality_after']['min_angle']:.2f} deg, "
+             f"max aspect {report['quality_after']['max_aspect']:.3g}"))
+    for note in report["notes"]:
+        print(f"  note: {note}")
+    if failed:
+        print(f"  FLAGGED: written with --force although it failed: {', '.join(failed)}")
     return 0
 
 
 # --- unitcell / lattice ------------------------------------------------------------------------
 def _cmd_brep(args: argparse.Namespace) -> int:
-    from .api import build_brep
+    from .api import build_brep, write_outputs
     from .budget import brep_memory, check_memory
-    from .export import export_step
-    from .fileio import atomic_output
-
     from .femesh import MESH_SUFFIXES
 
     check_writable(args.output, (".step", ".stp"))
@@ -174,56 +133,29 @@ def _cmd_brep(args: argparse.Namespace) -> int:
         raise InputError("unitcell builds one cell; use 'tpms-cad lattice --cells N' for more")
     check_memory(brep_memory(spec), f"a B-rep of {'x'.join(map(str, spec.cells))} cells", args.force)
     result = build_brep(spec, keep_fragments=args.keep_fragments, progress=progress)
-    report = result.report()
-    failed = report["failures"]
-    if failed and not args.force:
-        raise ValidationError(f"the B-rep failed its checks ({'; '.join(failed)}); nothing written "
-                              "(--force writes it, flagged)")
-    name = f"tpms {spec.surface.name} {spec.network} {'x'.join(map(str, spec.cells))}"
-    params = spec.describe()
-    if failed:
-        params["FLAGGED"] = "; ".join(failed)
-    t0 = time.perf_counter()
-    with staged_outputs():  # the STEP, preview, mesh and report appear together or not at all
-        size = export_step(result.occ, args.output, params, name=name)
-        report["seconds"]["step_write"] = time.perf_counter() - t0
-        report["step_bytes"] = size
-        report["output"] = args.output
-        if args.preview:
-            from .preview import render_png, shape_mesh
-
-            progress.step(f"rendering {args.preview}")
-            render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * max(spec.cells)), args.preview,
-                       title=_title(spec))
-            report["preview"] = args.preview
-        if args.mesh:
-            from .femesh import tet_mesh
-
-            report["mesh"] = tet_mesh(staged_path(args.output), args.mesh, cell_size=spec.cell_size,
-                                      memory_force=args.force, progress=progress).as_dict()
-        if args.report:
-            with atomic_output(args.report, "w") as fh:
-                json.dump(report, fh, indent=2)
+    report = write_outputs(result, step=args.output, preview=args.preview, mesh=args.mesh, report=args.report,
+                           force=args.force, progress=progress)
     if args.json:
         print(json.dumps(report, indent=2))
-    else:
-        kinds = ", ".join(f"{v} {k}" for k, v in report["faces_by_kind"].items())
-        print(f"wrote {args.output}: {report['solids']} solid(s), {report['faces']} faces ({kinds}), "
-              f"{size / 1e6:.2f} MB")
-        print(f"  {spec.network} {spec.surface.name}, {'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm, "
-              f"level c = {spec.level:.6f}")
-        print(f"  valid: {report['valid']}, free edges: {report['free_edges']}, volume fraction "
-              f"{report['volume_fraction']:.5f} (target {spec.volume_fraction:.5f})")
-        print(f"  max deviation {report['deviation_max_mm']:.2e} mm (tolerance {spec.tolerance:.2e}), "
-              f"rms {report['deviation_rms_mm']:.2e} mm over {report['deviation_points']} points")
-        if report["dropped_fragments"]:
-            print(f"  note: dropped {report['dropped_fragments']} corner fragment(s) of together "
-                  f"{report['dropped_fragment_volume_mm3']:.3g} mm^3 (--keep-fragments keeps them)")
-        print(f"  time {report['seconds']['total']:.1f} s")
-        if failed:
-            print(f"  FLAGGED: written with --force although it failed: {'; '.join(failed)}")
-        if args.mesh:
-            _print_mesh(report["mesh"])
+        return 0
+    failed = report["failures"]
+    kinds = ", ".join(f"{v} {k}" for k, v in report["faces_by_kind"].items())
+    print(f"wrote {args.output}: {report['solids']} solid(s), {report['faces']} faces ({kinds}), "
+          f"{report['step_bytes'] / 1e6:.2f} MB")
+    print(f"  {spec.network} {spec.surface.name}, {'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm, "
+          f"level c = {spec.level:.6f}")
+    print(f"  valid: {report['valid']}, free edges: {report['free_edges']}, volume fraction "
+          f"{report['volume_fraction']:.5f} (target {spec.volume_fraction:.5f})")
+    print(f"  max deviation {report['deviation_max_mm']:.2e} mm (tolerance {spec.tolerance:.2e}), "
+          f"rms {report['deviation_rms_mm']:.2e} mm over {report['deviation_points']} points")
+    if report["dropped_fragments"]:
+        print(f"  note: dropped {report['dropped_fragments']} corner fragment(s) of together "
+              f"{report['dropped_fragment_volume_mm3']:.3g} mm^3 (--keep-fragments keeps them)")
+    print(f"  time {report['seconds']['total']:.1f} s")
+    if failed:
+        print(f"  FLAGGED: written with --force although it failed: {'; '.join(failed)}")
+    if args.mesh:
+        _print_mesh(report["mesh"])
     return 0
 
 

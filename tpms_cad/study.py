@@ -47,10 +47,8 @@ def run_case(case: Case, out: str) -> dict:
     """Build, check, write and measure one case; never raises (errors go in the record)."""
     import time
 
-    from .api import build_brep
-    from .export import export_step
+    from .api import build_brep, build_stl, write_outputs
     from .morphology import morphology
-    from .preview import render_png, shape_mesh
     from .spec import make_spec
 
     folder = Path(out)
@@ -66,13 +64,11 @@ def run_case(case: Case, out: str) -> dict:
                       volume_fraction=rep["volume_fraction"], deviation_max_mm=rep["deviation_max_mm"])
         if rep["failures"]:
             raise RuntimeError("B-rep failed its checks: " + "; ".join(rep["failures"]))
-        record["step_mb"] = export_step(result.occ, folder / f"{case.stem}.step", spec.describe()) / 1e6
+        written = write_outputs(result, step=folder / f"{case.stem}.step", preview=folder / f"{case.stem}.png",
+                                preview_title=f"{case.type} {case.porosity:.2f}", preview_px=400)
+        record["step_mb"] = written["step_bytes"] / 1e6
         if case.stl:
-            from .mesh import capped_mesh, write_stl
-
-            write_stl(capped_mesh(spec).mesh, str(folder / f"{case.stem}.stl"))
-        render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * case.cells),
-                   str(folder / f"{case.stem}.png"), title=f"{case.type} {case.porosity:.2f}", size_px=400)
+            write_outputs(build_stl(spec), stl=folder / f"{case.stem}.stl")
         # the row keeps the porosity asked for (morphology's is 1 - VF, with float noise: 0.30000000000000004)
         record.update({k: v for k, v in morphology(spec).as_dict().items() if k in COLUMNS and k != "porosity"})
         if case.fea:
