@@ -21,7 +21,7 @@ from pathlib import Path
 
 from fea_runs import ROOT, TITLE, edges, machine, provenance, run, write
 
-from tpms_cad.femesh import DEFAULT_SIZE_PER_CELL
+from tpms_cad.mesh.tets import DEFAULT_SIZE_PER_CELL
 
 TOLERANCE = 0.02  # relative change of E_eff between the two finest sizes (issue 12)
 

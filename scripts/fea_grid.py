@@ -21,7 +21,7 @@ from pathlib import Path
 
 from fea_runs import ROOT, TITLE, cost, edges, failed_row, machine, provenance, run, save_png, write
 
-from tpms_cad.fea import MATERIALS, hashin_shtrikman_upper
+from tpms_cad.analysis.fea import MATERIALS, hashin_shtrikman_upper
 from tpms_cad.study import gibson_ashby
 
 TYPES = {"primitive": "P", "gyroid": "G", "diamond": "D", "iwp": "I-WP"}

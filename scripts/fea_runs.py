@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tpms_cad import __version__  # noqa: E402
-from tpms_cad.fileio import atomic_output  # noqa: E402
+from tpms_cad.io.files import atomic_output  # noqa: E402
 
 CLI = [sys.executable, "-m", "tpms_cad.cli"]
 TITLE = "Mathematical Modeling and Design of TPMS Porous Structures"

@@ -16,9 +16,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tpms_cad.connectivity import RANGES_FILE, valid_level_range  # noqa: E402
-from tpms_cad.levelset import NETWORKS  # noqa: E402
-from tpms_cad.surfaces import BUILTIN_SURFACES  # noqa: E402
+from tpms_cad.field.connectivity import RANGES_FILE, valid_level_range  # noqa: E402
+from tpms_cad.field.levelset import NETWORKS  # noqa: E402
+from tpms_cad.field.surfaces import BUILTIN_SURFACES  # noqa: E402
 
 PATH = Path(__file__).resolve().parents[1] / "tpms_cad" / RANGES_FILE
 

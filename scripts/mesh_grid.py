@@ -23,7 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tpms_cad import __version__, build_brep, export_step, make_spec  # noqa: E402
-from tpms_cad.femesh import MIN_SICN, tet_mesh  # noqa: E402
+from tpms_cad.mesh.tets import MIN_SICN, tet_mesh  # noqa: E402
 
 
 def run_case(case: tuple[str, float, int]) -> dict:
@@ -54,8 +54,9 @@ def faceted_case(name: str = "gyroid", porosity: float = 0.7, resolution: int = 
     same way: what users get from tools that export facets."""
     from build123d import Solid
 
-    from tpms_cad.faceted import faceted_solid
-    from tpms_cad.mesh import capped_mesh, write_stl
+    from tpms_cad.mesh.faceted import faceted_solid
+    from tpms_cad.io.stl import write_stl
+    from tpms_cad.mesh.capped import capped_mesh
 
     spec = make_spec(name, porosity=porosity)
     with tempfile.TemporaryDirectory() as tmp:

@@ -56,7 +56,7 @@ def built(name: str, porosity: float, cells=1, **options):
     return _built(name, porosity, cells, tuple(sorted((k, v) for k, v in options.items() if v is not None)))
 
 
-# --- OCCT measured directly: checks of written files that do not go through tpms_cad.verify ---
+# --- OCCT measured directly: checks of written files that do not go through tpms_cad.analysis.verify ---
 def occ_read_step(path):
     """The shape of a STEP file, read by OCCT's STEPControl_Reader."""
     from OCP.IFSelect import IFSelect_RetDone

@@ -12,8 +12,8 @@ from build123d import import_step
 
 from tpms_cad import build_brep, export_step, make_spec
 from tpms_cad.api import DEVIATION_SHARE, FIT_FRACTION_ERROR
-from tpms_cad.export import read_step_parameters
-from tpms_cad.verify import check_brep, volume
+from tpms_cad.io.step import read_step_parameters
+from tpms_cad.analysis.verify import check_brep, volume
 
 from helpers import built
 
@@ -106,7 +106,7 @@ def _plane_faces(shape):
     from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.GeomAbs import GeomAbs_Plane
 
-    from tpms_cad.verify import _faces, face_area
+    from tpms_cad.analysis.verify import _faces, face_area
     return [face_area(f) for f in _faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Plane]
 
 
@@ -208,7 +208,7 @@ def test_public_api_returns_build123d_solids():
     import tpms_cad
     from build123d import Solid
 
-    from tpms_cad.verify import bounding_box
+    from tpms_cad.analysis.verify import bounding_box
 
     cell = tpms_cad.unit_cell("P", porosity=0.7, cell_size=2.0)
     assert isinstance(cell, Solid) and cell.is_valid

@@ -11,10 +11,11 @@ from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
 from OCP.TopoDS import TopoDS_Shell
 
 from tpms_cad import export_step, make_spec
-from tpms_cad.faceted import faceted_solid
-from tpms_cad.mesh import capped_mesh, write_stl
-from tpms_cad.stepcheck import check_step, read_step, spec_for_file
-from tpms_cad.verify import _faces
+from tpms_cad.mesh.faceted import faceted_solid
+from tpms_cad.io.stl import write_stl
+from tpms_cad.mesh.capped import capped_mesh
+from tpms_cad.analysis.stepcheck import check_step, read_step, spec_for_file
+from tpms_cad.analysis.verify import _faces
 
 from helpers import run_cli as run
 from helpers import run_process
@@ -131,7 +132,7 @@ def test_api_messages_about_a_foreign_file_name_no_cli_flags(tmp_path):
     from build123d import Box
 
     from tpms_cad.errors import InputError
-    from tpms_cad.stepcheck import spec_for_file
+    from tpms_cad.analysis.stepcheck import spec_for_file
 
     export_step(Box(1, 1, 1), tmp_path / "box.step", {"body": "box"})
     with pytest.raises(InputError) as got:
@@ -174,7 +175,7 @@ def test_a_sliver_face_is_reported(tmp_path):
 
 
 def _check_shape(shape, spec):
-    from tpms_cad.verify import check_brep, judge
+    from tpms_cad.analysis.verify import check_brep, judge
 
     c = check_brep(shape, spec.surface, spec.cell_size, [-spec.level, spec.level], box=((0, 0, 0), spec.box_size))
     return c, judge(c, spec.tolerance, spec.box_volume, spec.volume_fraction)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from tpms_cad import export_step
-from tpms_cad.deck import KEYWORDS, Compression, keyword_lines
-from tpms_cad.fea import calculix, compress, read_inp_tets
-from tpms_cad.femesh import tet_mesh
+from tpms_cad.io.deck import KEYWORDS, Compression, keyword_lines
+from tpms_cad.analysis.fea import calculix, compress, read_inp_tets
+from tpms_cad.mesh.tets import tet_mesh
 
 HAVE_CCX = shutil.which("ccx") is not None
 needs_ccx = pytest.mark.skipif(not HAVE_CCX, reason="CalculiX not installed (apt-get install calculix-ccx)")
@@ -104,7 +104,7 @@ def test_a_deck_must_be_an_inp(prism_deck, tmp_path):
 
 
 def test_a_body_without_plates_gets_no_deck():
-    from tpms_cad.deck import rewrite
+    from tpms_cad.io.deck import rewrite
     from tpms_cad.errors import ValidationError
 
     mesh = "*NODE\n1, 0, 0, 0\n*ELEMENT, type=C3D4, ELSET=Volume1\n1, 1, 1, 1, 1\n"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tpms_cad import export_step
-from tpms_cad.fea import compress, compress_step
+from tpms_cad.analysis.fea import compress, compress_step
 
 from helpers import run_cli
 
@@ -49,8 +49,8 @@ def test_plates_let_the_body_expand_sideways(prism):
 
 @pytest.fixture(scope="module")
 def gyroid_mesh(tmp_path_factory, step_file):
-    from tpms_cad.fea import read_tets
-    from tpms_cad.femesh import tet_mesh
+    from tpms_cad.analysis.fea import read_tets
+    from tpms_cad.mesh.tets import tet_mesh
 
     folder = tmp_path_factory.mktemp("gyroid")
     tet_mesh(step_file("gyroid", 0.7)[2], folder / "g.msh", size=0.15, order=2, cell_size=1.0)

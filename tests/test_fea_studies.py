@@ -4,8 +4,8 @@ these check the same claims on cheaper versions: one cell instead of 2x2x2)."""
 
 import pytest
 
-from tpms_cad.fea import MATERIALS, compress_step, curvature_elements, hashin_shtrikman_upper
-from tpms_cad.femesh import CURVATURE_ELEMENTS
+from tpms_cad.analysis.fea import MATERIALS, compress_step, curvature_elements, hashin_shtrikman_upper
+from tpms_cad.mesh.tets import CURVATURE_ELEMENTS
 
 E_TI, NU_TI = MATERIALS["ti6al4v"]
 
@@ -84,7 +84,7 @@ def test_fea_refuses_a_solve_past_the_memory_limit(monkeypatch):
 
     from tpms_cad.budget import LIMIT_ENV, fea_memory
     from tpms_cad.errors import InputError
-    from tpms_cad.fea import compress
+    from tpms_cad.analysis.fea import compress
 
     points = np.array([[v & 1, v >> 1 & 1, v >> 2 & 1] for v in range(8)], dtype=float)
     tets = np.array([[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]])
@@ -102,8 +102,8 @@ def test_fea_straight_sided_quadratic_tets_cost_little(tmp_path):
     of the 2x2x2 grid): on the gyroid 0.7 cell, whose curved mesh passes, the straight-sided one
     (the same tets) passes the bar and gives E_eff within the convergence bar, 2 % (measured
     +1.24 %: 0.08294 against 0.08192; a first version of this test asked 1 % and failed)."""
-    from tpms_cad.fea import compress, read_tets
-    from tpms_cad.femesh import tet_mesh
+    from tpms_cad.analysis.fea import compress, read_tets
+    from tpms_cad.mesh.tets import tet_mesh
 
     step = _cell_step(tmp_path, "gyroid", 0.7)
     curved = compress_step(step, E_TI, NU_TI, 0.01, cell_size=1.0)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tpms_cad.errors import InputError, ValidationError
-from tpms_cad.femesh import tet_mesh
+from tpms_cad.mesh.tets import tet_mesh
 
 from helpers import run_cli as run
 
@@ -138,8 +138,9 @@ def test_mesh_refuses_the_faceted_gyroid(tmp_path):
     from build123d import Solid
 
     from tpms_cad import export_step, make_spec
-    from tpms_cad.faceted import faceted_solid
-    from tpms_cad.mesh import capped_mesh, write_stl
+    from tpms_cad.mesh.faceted import faceted_solid
+    from tpms_cad.io.stl import write_stl
+    from tpms_cad.mesh.capped import capped_mesh
 
     spec = make_spec("gyroid", porosity=0.7)
     write_stl(capped_mesh(spec, 12).mesh, tmp_path / "g.stl")

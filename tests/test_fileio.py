@@ -14,9 +14,11 @@ from pathlib import Path
 
 import pytest
 
-from tpms_cad import cli, fileio
+from tpms_cad import cli
+
+from tpms_cad.io import files as fileio
 from tpms_cad.errors import ValidationError
-from tpms_cad.fileio import atomic_output, atomic_path
+from tpms_cad.io.files import atomic_output, atomic_path
 
 PART_TAG = ".tpms-cad-part-"
 
@@ -113,7 +115,7 @@ def test_temp_files_are_plainly_ours_and_stale_ones_are_cleaned(tmp_path):
 def test_sigterm_leaves_no_temp_file(tmp_path):
     """On 922faf6 SIGTERM during the write left .x.stl.XXXX.part behind."""
     script = (
-        "import sys, time, tpms_cad.fileio as f\n"
+        "import sys, time, tpms_cad.io.files as f\n"
         "from tpms_cad import cli\n"
         "real = f._finish\n"
         "def slow(tmp, target):\n"
@@ -149,7 +151,7 @@ def test_staged_outputs_appear_all_or_none(tmp_path):
 def test_stl_and_preview_appear_together(tmp_path, monkeypatch, capsys):
     """An interrupt while the preview renders: on 922faf6 the STL was already in place while
     the message said 'nothing written'."""
-    import tpms_cad.preview as preview
+    import tpms_cad.io.preview as preview
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
@@ -176,7 +178,7 @@ def test_a_symlinked_output_is_written_through_keeping_the_mode(tmp_path):
 def test_unitcell_outputs_appear_all_or_none(tmp_path, monkeypatch, capsys):
     """The issue's case: Ctrl-C while `unitcell --mesh x.inp --report r.json` meshes. On 922faf6
     x.step was already there while the message said 'nothing written'."""
-    import tpms_cad.femesh as femesh
+    import tpms_cad.mesh.tets as femesh
 
     def interrupted(step, *a, **k):
         assert Path(step).exists() and not (tmp_path / "x.step").exists()  # gmsh reads the held-back STEP

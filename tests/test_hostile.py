@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 import tpms_cad
-import tpms_cad.femesh  # noqa: F401  loaded once here, not in every forked child
-import tpms_cad.mesh  # noqa: F401
-import tpms_cad.stepcheck  # noqa: F401
-import tpms_cad.expression  # noqa: F401  sympy loaded here, not in every forked child (1 s bounds)
+import tpms_cad.mesh.tets  # noqa: F401  loaded once here, not in every forked child
+import tpms_cad.mesh.capped  # noqa: F401
+import tpms_cad.analysis.stepcheck  # noqa: F401
+import tpms_cad.field.expression  # noqa: F401  sympy loaded here, not in every forked child (1 s bounds)
 from tpms_cad import cli
 from tpms_cad.errors import InputError, ValidationError
 from tpms_cad.spec import make_spec
-from tpms_cad.surfaces import custom_surface
+from tpms_cad.field.surfaces import custom_surface
 
 from bounded import within
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from tpms_cad.connectivity import critical_values, shipped_level_ranges, valid_level_range
+from tpms_cad.field.connectivity import critical_values, shipped_level_ranges, valid_level_range
 from tpms_cad.errors import InputError
-from tpms_cad.levelset import NETWORKS, solve_level, volume_fraction, volume_fraction_slope
+from tpms_cad.field.levelset import NETWORKS, solve_level, volume_fraction, volume_fraction_slope
 from tpms_cad.spec import level_range, make_spec, porosity_range
-from tpms_cad.surfaces import BUILTIN_SURFACES, TWO_PI, get_surface
+from tpms_cad.field.surfaces import BUILTIN_SURFACES, TWO_PI, get_surface
 
 # The chapter's Table 3.2: level constant per volume fraction (sheet network, -c <= F <= c).
 TABLE_3_2 = {
@@ -48,7 +48,7 @@ def _x_lines(surface, n=200, m=200):
 def independent_fraction_below(surface, level, n=200):
     """Exact line integral along X on a shifted grid, roots by plain bisection.
 
-    Shares no code with tpms_cad.levelset: other direction, other grid, other root finder.
+    Shares no code with tpms_cad.field.levelset: other direction, other grid, other root finder.
     """
     xs, Y, Z, F = _x_lines(surface, n)
     below = F <= level
@@ -143,7 +143,7 @@ def test_newton_solve_agrees_with_brentq(name, network):
 @pytest.mark.parametrize("name,network", NEWTON_CASES)
 def test_newton_solve_needs_a_handful_of_fine_evaluations(name, network, monkeypatch):
     # brentq on the n = 256 function took ~20 evaluations (40 line integrals for a sheet)
-    import tpms_cad.levelset as levelset
+    import tpms_cad.field.levelset as levelset
 
     s = get_surface(name)
     rng = level_range(s, network)
@@ -189,7 +189,7 @@ def test_shipped_level_ranges_equal_a_recomputation(name):
 
 
 def test_builtin_ranges_are_read_custom_ones_computed(monkeypatch):
-    import tpms_cad.connectivity as conn
+    import tpms_cad.field.connectivity as conn
 
     computed = conn.valid_level_range(get_surface("P"), "sheet")
 

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from tpms_cad.mesh import capped_mesh, implicit_solid, write_stl
-from tpms_cad.meshopt import optimize_mesh, triangle_quality
+from tpms_cad.io.stl import write_stl
+from tpms_cad.mesh.capped import capped_mesh, implicit_solid
+from tpms_cad.mesh.optimize import optimize_mesh, triangle_quality
 from tpms_cad.spec import make_spec
 
 CASES = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0.5, 0.9) for n in (1, 2)]

@@ -40,7 +40,7 @@ def test_a_failed_check_writes_nothing_and_force_writes_it_flagged(command, cell
 
 def test_stl_whose_mesh_fails_its_check_writes_nothing(tmp_path, monkeypatch):
     """A capped mesh with triangles missing (not watertight): exit 1, nothing written."""
-    from tpms_cad import mesh as mesh_module
+    from tpms_cad.mesh import capped as mesh_module
 
     real = mesh_module.capped_mesh
 
@@ -116,8 +116,8 @@ def test_step_header_holds_every_design_parameter_and_mm(step_file):
 
 def test_stl_vertices_lie_on_the_level_surfaces():
     """Every vertex off the box faces is on F = +-c to 1e-9 L (projected, not interpolated)."""
-    from tpms_cad.mesh import capped_mesh
-    from tpms_cad.verify import level_set_distance
+    from tpms_cad.mesh.capped import capped_mesh
+    from tpms_cad.analysis.verify import level_set_distance
 
     spec = make_spec("gyroid", porosity=0.7)
     v = capped_mesh(spec, 24).mesh.vertices

@@ -14,10 +14,10 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import tpms_cad.api  # noqa: F401  loaded once here, not in every forked child
-import tpms_cad.expression  # noqa: F401  sympy loaded here, not in every forked child (1 s bounds)
+import tpms_cad.field.expression  # noqa: F401  sympy loaded here, not in every forked child (1 s bounds)
 from tpms_cad import cli
 from tpms_cad.errors import InputError
-from tpms_cad.surfaces import SURFACE_NAMES, custom_surface
+from tpms_cad.field.surfaces import SURFACE_NAMES, custom_surface
 
 from bounded import within
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tpms_cad.roots import bracketed_roots
+from tpms_cad.field.roots import bracketed_roots
 
 
 def _cos_minus(level):

@@ -8,9 +8,9 @@ checked at every scale here, with a coarse tolerance (0.01 L) to keep the defaul
 import pytest
 
 from tpms_cad.api import build_brep
-from tpms_cad.export import export_step
+from tpms_cad.io.step import export_step
 from tpms_cad.spec import make_spec
-from tpms_cad.stepcheck import check_step
+from tpms_cad.analysis.stepcheck import check_step
 
 TYPES = ["gyroid", "diamond", "primitive", "iwp"]
 SCALES = [0.01, 0.1, 1.0, 10.0, 100.0]

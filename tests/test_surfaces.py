@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tpms_cad.errors import InputError
-from tpms_cad.surfaces import SURFACE_NAMES, TWO_PI, get_surface
+from tpms_cad.field.surfaces import SURFACE_NAMES, TWO_PI, get_surface
 
 rng = np.random.default_rng(1)
 PTS = rng.uniform(0, TWO_PI, size=(200, 3))
@@ -128,8 +128,8 @@ def test_malformed_equations_are_refused(text, message):
 @pytest.mark.parametrize("name", SURFACE_NAMES)
 def test_generated_code_matches_sympy(name):
     """surface_code.py (what built-in types run on) against sympy's own derivatives."""
-    from tpms_cad.surface_code import FUNCTIONS
-    from tpms_cad.surfaces import lambdified
+    from tpms_cad.field.surface_code import FUNCTIONS
+    from tpms_cad.field.surfaces import lambdified
 
     expression = get_surface(name).expression
     for kind in ("value", "gradient", "dz", "hessian"):

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-import tpms_cad.levelset as levelset
-from tpms_cad.surfaces import SURFACE_NAMES, TWO_PI, get_surface
-from tpms_cad.symmetry import line_orbits, line_symmetries
+import tpms_cad.field.levelset as levelset
+from tpms_cad.field.surfaces import SURFACE_NAMES, TWO_PI, get_surface
+from tpms_cad.field.symmetry import line_orbits, line_symmetries
 
 QUARTER = np.pi / 2
 

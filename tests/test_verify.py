@@ -4,8 +4,8 @@ exact on level sets whose distance is known, and converged far from the surface.
 import numpy as np
 import pytest
 
-from tpms_cad.surfaces import get_surface
-from tpms_cad.verify import level_set_distance
+from tpms_cad.field.surfaces import get_surface
+from tpms_cad.analysis.verify import level_set_distance
 
 
 class Sphere:

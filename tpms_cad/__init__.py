@@ -15,7 +15,7 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "unit_cell": "api", "lattice": "api", "build_brep": "api",
-    "export_step": "export", "make_spec": "spec",
+    "export_step": "io.step", "make_spec": "spec",
 }
 __all__ = ["__version__", "InputError", "ValidationError", "OutputError", *_LAZY]
 

@@ -25,7 +25,7 @@ from .brep.cells import build_skeleton
 from .errors import ValidationError
 from .progress import Progress
 from .spec import LatticeSpec, make_spec
-from .verify import BrepCheck, check_brep, judge
+from .analysis.verify import BrepCheck, check_brep, judge
 
 if TYPE_CHECKING:
     import trimesh
@@ -225,8 +225,8 @@ def build_stl(spec: LatticeSpec, resolution: int = 48, optimize: bool = False, k
         InputError: resolution out of range.
     """
     from .errors import InputError
-    from .mesh import capped_mesh
-    from .meshopt import optimize_mesh, triangle_quality
+    from .mesh.capped import capped_mesh
+    from .mesh.optimize import optimize_mesh, triangle_quality
 
     if not 8 <= resolution <= 400:
         raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {resolution}")
@@ -270,8 +270,8 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
         InputError: an output that does not fit the result (stl= for a B-rep, step= for a mesh).
     """
     from .errors import InputError
-    from .fileio import atomic_output, staged_outputs, staged_path
-    from .preview import render_png
+    from .io.files import atomic_output, staged_outputs, staged_path
+    from .io.preview import render_png
 
     progress = progress or Progress.quiet()
     is_brep = isinstance(result, BrepResult)
@@ -293,14 +293,14 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
         if is_brep and step is not None:
             _write_step(result, step, failed, out)
         if not is_brep and stl is not None:
-            from .mesh import write_stl
+            from .io.stl import write_stl
 
             write_stl(result.mesh, str(stl), ascii=ascii)
             out["output"] = str(stl)
         if preview is not None:
             progress.step(f"rendering {preview}")
             if is_brep:
-                from .preview import shape_mesh
+                from .io.preview import shape_mesh
 
                 render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * max(spec.cells)), str(preview),
                            title=title, size_px=preview_px)
@@ -308,7 +308,7 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
                 render_png(result.mesh, str(preview), title=title, size_px=preview_px)
             out["preview"] = str(preview)
         if mesh is not None:
-            from .femesh import tet_mesh
+            from .mesh.tets import tet_mesh
 
             out["mesh"] = tet_mesh(staged_path(step), mesh, cell_size=spec.cell_size, memory_force=force,
                                    progress=progress).as_dict()
@@ -322,7 +322,7 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
 
 def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], out: dict) -> None:
     """The B-rep as STEP with the design in its header (and FLAGGED: what failed, if forced)."""
-    from .export import export_step
+    from .io.step import export_step
 
     spec = result.spec
     params = spec.describe()

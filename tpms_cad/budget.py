@@ -64,7 +64,7 @@ def _triangles_per_cell(spec: LatticeSpec, resolution: int, probe: int = 16) -> 
     scales with the surface area over h^2, so with resolution squared."""
     from skimage.measure import marching_cubes
 
-    from .mesh import implicit_solid
+    from .mesh.capped import implicit_solid
 
     g = (np.arange(probe + 1) / probe) * spec.cell_size
     pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1)

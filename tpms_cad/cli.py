@@ -20,9 +20,9 @@ from typing import Callable, Sequence
 
 from . import __version__
 from .errors import InputError, ValidationError
-from .fileio import check_writable, staged_outputs
+from .io.files import check_writable, staged_outputs
 from .progress import Progress
-from .surfaces import BUILTIN_SURFACES, SURFACE_NAMES
+from .field.surfaces import BUILTIN_SURFACES, SURFACE_NAMES
 
 
 DEFAULT_TYPE = "gyroid"
@@ -118,7 +118,7 @@ def _cmd_stl(args: argparse.Namespace) -> int:
 def _cmd_brep(args: argparse.Namespace) -> int:
     from .api import build_brep, write_outputs
     from .budget import brep_memory, check_memory
-    from .femesh import MESH_SUFFIXES
+    from .mesh.tets import MESH_SUFFIXES
 
     check_writable(args.output, (".step", ".stp"))
     if args.report:
@@ -161,7 +161,7 @@ def _cmd_brep(args: argparse.Namespace) -> int:
 
 # --- check ----------------------------------------------------------------------------------
 def _cmd_check(args: argparse.Namespace) -> int:
-    from .stepcheck import check_step, spec_for_file
+    from .analysis.stepcheck import check_step, spec_for_file
 
     if not 0 < args.max_fraction_error < 1:
         raise InputError(f"--max-fraction-error must be between 0 and 1, got {args.max_fraction_error:g}")
@@ -211,9 +211,9 @@ def _print_mesh(m: dict) -> None:
 
 
 def _cmd_mesh(args: argparse.Namespace) -> int:
-    from .export import read_step_parameters
-    from .femesh import MESH_SUFFIXES, tet_mesh
-    from .fileio import require_file
+    from .io.step import read_step_parameters
+    from .mesh.tets import MESH_SUFFIXES, tet_mesh
+    from .io.files import require_file
     from .spec import check_cell_size
 
     check_writable(args.output, MESH_SUFFIXES)
@@ -232,8 +232,8 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     progress = Progress(False if args.quiet else None)
     load = None
     if args.deck:
-        from .deck import Compression
-        from .fea import _check_strain, material
+        from .io.deck import Compression
+        from .analysis.fea import _check_strain, material
 
         if Path(args.output).suffix.lower() != ".inp":
             raise InputError("--deck compression writes an Abaqus .inp; give -o job.inp")
@@ -254,7 +254,7 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
 def _cmd_fea(args: argparse.Namespace) -> int:
     import tempfile
 
-    from .fea import compress_step, material
+    from .analysis.fea import compress_step, material
 
     E, nu = material(args.material, args.youngs, args.poisson)
     if args.vtu:
@@ -265,14 +265,14 @@ def _cmd_fea(args: argparse.Namespace) -> int:
         if args.file:
             if not Path(args.file).is_file():
                 raise InputError(f"no such file '{args.file}'")
-            from .export import read_step_parameters
+            from .io.step import read_step_parameters
 
             step, header = args.file, read_step_parameters(args.file)
             cell_size = args.cell_size or (float(header["cell_size"]) if "cell_size" in header else None)
             design = header
         else:
             from .api import build_brep
-            from .export import export_step
+            from .io.step import export_step
 
             if args.cell_size is None:
                 args.cell_size = 1.0
@@ -308,9 +308,9 @@ def _fea_in_calculix(args, step, folder: Path, design, E: float, nu: float, cell
     """The same test as a compression deck run by CalculiX (a cross-check on the built-in solver)."""
     from dataclasses import asdict
 
-    from .deck import Compression
-    from .fea import _check_strain, calculix, ccx_path, curvature_elements
-    from .femesh import tet_mesh
+    from .io.deck import Compression
+    from .analysis.fea import _check_strain, calculix, ccx_path, curvature_elements
+    from .mesh.tets import tet_mesh
 
     ccx_path()
     if args.vtu:
@@ -337,7 +337,7 @@ def _fea_in_calculix(args, step, folder: Path, design, E: float, nu: float, cell
 
 # --- report -------------------------------------------------------------------------------
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .morphology import morphology
+    from .analysis.morphology import morphology
 
     progress = Progress(False if args.quiet else None)
     spec = _spec_from(args)
@@ -406,7 +406,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
     from .spec import check_cell_size
     from .study import Case, run_study
-    from .surfaces import get_surface
+    from .field.surfaces import get_surface
 
     names = [get_surface(t).name for t in args.types]
     porosities = _porosities(args.porosity)
@@ -443,9 +443,9 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 # --- calibrate ------------------------------------------------------------------------------
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from .calibrate import calibrate, plot_curves, table_csv, table_text
-    from .fileio import atomic_output
-    from .surfaces import get_surface
+    from .analysis.calibrate import calibrate, plot_curves, table_csv, table_text
+    from .io.files import atomic_output
+    from .field.surfaces import get_surface
 
     for out, suffix in ((args.csv, ".csv"), (args.plot, ".png")):
         if out:

@@ -10,11 +10,11 @@ import math
 import numbers
 from dataclasses import asdict, dataclass
 
-from .connectivity import LevelRange
-from .connectivity import level_range as _level_range
+from .field.connectivity import LevelRange
+from .field.connectivity import level_range as _level_range
 from .errors import InputError
-from .levelset import NETWORKS, solve_level, volume_fraction
-from .surfaces import Surface, get_surface
+from .field.levelset import NETWORKS, solve_level, volume_fraction
+from .field.surfaces import Surface, get_surface
 
 MAX_CELLS = 50
 # OCC's own precision is an absolute 1e-7 mm: edge tolerances never go below it, so every
@@ -113,7 +113,7 @@ def _cells(cells: int | tuple[int, ...] | list[int]) -> tuple[int, int, int]:
 
 def _no_valid_range(surface: Surface, network: str) -> InputError:
     """Why a surface has no usable level at all (rather than an empty 'a < porosity < a')."""
-    from .expression import PHASE_SYMBOLS
+    from .field.expression import PHASE_SYMBOLS
 
     unused = [str(s) for s in PHASE_SYMBOLS if s not in surface._sympy.free_symbols]
     why = (f"it does not depend on {', '.join(unused)}" if unused else

@@ -16,7 +16,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
-from .fileio import atomic_output
+from .io.files import atomic_output
 from .progress import Progress
 
 COLUMNS = ["type", "porosity", "level", "status", "valid", "faces", "volume_fraction", "deviation_max_mm",
@@ -48,7 +48,7 @@ def run_case(case: Case, out: str) -> dict:
     import time
 
     from .api import build_brep, build_stl, write_outputs
-    from .morphology import morphology
+    from .analysis.morphology import morphology
     from .spec import make_spec
 
     folder = Path(out)
@@ -72,7 +72,7 @@ def run_case(case: Case, out: str) -> dict:
         # the row keeps the porosity asked for (morphology's is 1 - VF, with float noise: 0.30000000000000004)
         record.update({k: v for k, v in morphology(spec).as_dict().items() if k in COLUMNS and k != "porosity"})
         if case.fea:
-            from .fea import MATERIALS, compress_step
+            from .analysis.fea import MATERIALS, compress_step
 
             fea = compress_step(folder / f"{case.stem}.step", *MATERIALS["ti6al4v"], 0.01, cell_size=spec.cell_size)
             record.update(relative_density=fea.relative_density, e_eff_mpa=fea.e_eff, e_ratio=fea.e_ratio,

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from skimage.measure import find_contours, marching_cubes
 
 from ..errors import ValidationError
-from ..roots import bracketed_roots
+from ..field.roots import bracketed_roots
 from ..spec import LatticeSpec
 
 Offset = tuple[int, int, int]

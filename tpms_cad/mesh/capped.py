@@ -14,8 +14,8 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
-from .progress import Progress
-from .spec import LatticeSpec
+from ..progress import Progress
+from ..spec import LatticeSpec
 
 DEFAULT_RESOLUTION = 48  # samples per cell edge
 DEFAULT_FRAGMENT_FRACTION = 1e-2  # drop pieces smaller than this share of the largest
@@ -138,12 +138,3 @@ def _drop_fragments(mesh: trimesh.Trimesh, keep: bool, fraction: float) -> MeshR
     if keep and len(kept) > 1:
         notes.append(f"{len(kept)} separate bodies kept")
     return MeshResult(result, int(dropped.sum()), float(volumes[dropped].sum()), notes)
-
-
-def write_stl(mesh: trimesh.Trimesh, path: str, ascii: bool = False) -> None:
-    """STL (binary unless ascii), written atomically."""
-    from .fileio import atomic_output
-
-    data = trimesh.exchange.stl.export_stl_ascii(mesh) if ascii else trimesh.exchange.stl.export_stl(mesh)
-    with atomic_output(path, "w" if ascii else "wb") as fh:
-        fh.write(data)

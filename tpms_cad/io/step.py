@@ -33,10 +33,10 @@ from OCP.TCollection import TCollection_HAsciiString
 from OCP.TopAbs import TopAbs_EDGE
 from OCP.TopoDS import TopoDS_Shape
 
-from . import __version__
-from .errors import ValidationError
-from .fileio import atomic_output
-from .verify import max_tolerance
+from .. import __version__
+from ..errors import ValidationError
+from .files import atomic_output
+from ..analysis.verify import max_tolerance
 
 FIXED_TIMESTAMP = "2000-01-01T00:00:00"
 # Reals are written to 10 significant digits (OCCT writes 13): a rounding of 5e-11 of the

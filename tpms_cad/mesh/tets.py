@@ -19,14 +19,14 @@ from typing import TYPE_CHECKING, Iterator
 
 import numpy as np
 
-from .budget import check_memory, surface_triangles, tet_memory
-from .errors import InputError, ValidationError
-from .fileio import atomic_path
-from .progress import Progress
-from .quiet import c_stdout_silenced
+from ..budget import check_memory, surface_triangles, tet_memory
+from ..errors import InputError, ValidationError
+from ..io.files import atomic_path
+from ..progress import Progress
+from ..quiet import c_stdout_silenced
 
 if TYPE_CHECKING:
-    from .deck import Compression
+    from ..io.deck import Compression
 
 MESH_SUFFIXES = (".msh", ".inp", ".vtu")
 DEFAULT_SIZE_PER_CELL = 0.1  # element size = 0.1 x cell size unless --size
@@ -254,8 +254,8 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
 
 
 def _finish_deck(path: str, step_path: str | os.PathLike, load) -> None:
-    from .deck import rewrite
-    from .export import read_step_parameters
+    from ..io.deck import rewrite
+    from ..io.step import read_step_parameters
 
     text = Path(path).read_text()
     if "*NODE" not in text.upper():

@@ -24,7 +24,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Callable, Iterator
 
-from .errors import InputError, OutputError, ValidationError
+from ..errors import InputError, OutputError, ValidationError
 
 PART_TAG = ".tpms-cad-part-"
 STALE_SECONDS = 24 * 3600

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from .fileio import atomic_output
+from .files import atomic_output
 
 
 def render_png(mesh: trimesh.Trimesh, path: str, title: str = "", size_px: int = 800) -> None:

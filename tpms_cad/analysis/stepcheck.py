@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 from OCP.IFSelect import IFSelect_RetDone
 from OCP.STEPControl import STEPControl_Reader
 
-from .errors import InputError
-from .export import read_step_parameters
-from .fileio import require_file
-from .quiet import c_stdout_silenced
-from .spec import LatticeSpec, make_spec
-from .surfaces import SURFACE_NAMES
+from ..errors import InputError
+from ..io.step import read_step_parameters
+from ..io.files import require_file
+from ..quiet import c_stdout_silenced
+from ..spec import LatticeSpec, make_spec
+from ..field.surfaces import SURFACE_NAMES
 from .verify import Box, BrepCheck, bounding_box, check_brep, judge
 
 

@@ -26,9 +26,9 @@ from scipy import ndimage
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
-from .connectivity import percolates
-from .spec import LatticeSpec
-from .surfaces import TWO_PI, Surface
+from ..field.connectivity import percolates
+from ..spec import LatticeSpec
+from ..field.surfaces import TWO_PI, Surface
 from .verify import level_set_distance
 
 BIOMEDICAL_PORE_UM = (100.0, 700.0)  # the chapter's window for bone ingrowth

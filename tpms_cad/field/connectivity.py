@@ -113,7 +113,7 @@ def level_range(surface: Surface, network: str) -> LevelRange:
 def shipped_level_ranges() -> dict[str, dict[str, LevelRange]]:
     """{expression: {network: LevelRange}} from RANGES_FILE (keyed by expression: an edited
     built-in formula misses the file and is computed, and the test flags the stale entry)."""
-    text = resources.files(__package__).joinpath(RANGES_FILE).read_text(encoding="utf-8")
+    text = resources.files("tpms_cad").joinpath(RANGES_FILE).read_text(encoding="utf-8")
     return {
         entry["expression"]: {net: LevelRange(*bounds) for net, bounds in entry["ranges"].items()}
         for entry in json.loads(text)["surfaces"].values()

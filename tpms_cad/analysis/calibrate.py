@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .levelset import solve_level, volume_fraction
-from .spec import level_range
-from .surfaces import Surface
+from ..field.levelset import solve_level, volume_fraction
+from ..spec import level_range
+from ..field.surfaces import Surface
 
 TABLE_FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))  # 10 % ... 90 %
 
@@ -92,7 +92,7 @@ def plot_curves(calibrations: list[Calibration], path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .fileio import atomic_output
+    from ..io.files import atomic_output
 
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
     for cal in calibrations:

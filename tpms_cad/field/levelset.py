@@ -25,7 +25,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .roots import bracketed_roots
 from .surfaces import TWO_PI, Surface
 from .symmetry import line_orbits

@@ -17,7 +17,7 @@ import math
 
 import sympy as sp
 
-from .errors import InputError
+from ..errors import InputError
 
 X, Y, Z = sp.symbols("X Y Z", real=True)
 PHASE_SYMBOLS = (X, Y, Z)

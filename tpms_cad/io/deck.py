@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import __version__
-from .errors import ValidationError
+from .. import __version__
+from ..errors import ValidationError
 
 # keyword -> parameters it may carry, all in the common Abaqus / CalculiX subset
 KEYWORDS: dict[str, set[str]] = {

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError, ValidationError
-from .progress import Progress
+from ..errors import InputError, ValidationError
+from ..progress import Progress
 
 # Young's modulus (MPa) and Poisson's ratio of the implant alloys the chapter's users print
 MATERIALS = {"ti6al4v": (110e3, 0.3), "316l": (193e3, 0.3)}
@@ -106,7 +106,7 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
     Quadratic tets that fail the SICN bar curved are straightened (femesh.tet_mesh's straighten;
     result.straight_sided) before giving up. force: solve on a mesh below the quality bar, and
     past the memory estimates."""
-    from .femesh import tet_mesh
+    from ..mesh.tets import tet_mesh
 
     _check_strain(strain)
     progress = progress or Progress.quiet()
@@ -130,7 +130,7 @@ def curvature_elements(size: float | None, cell_size: float | None) -> int:
     """gmsh's elements per 2 pi of curvature radius for an element size: the mesher's default
     (femesh.CURVATURE_ELEMENTS) at the default size, scaled by default size / size otherwise
     (without a cell size there is no default size to scale from)."""
-    from .femesh import CURVATURE_ELEMENTS, DEFAULT_SIZE_PER_CELL
+    from ..mesh.tets import CURVATURE_ELEMENTS, DEFAULT_SIZE_PER_CELL
 
     if size is None or not cell_size:
         return CURVATURE_ELEMENTS
@@ -166,12 +166,12 @@ def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixR
     """Run a compression deck (deck.py) in CalculiX's ccx and read the reaction from the .dat."""
     import subprocess
 
-    from .deck import node_table
+    from ..io.deck import node_table
 
     ccx = ccx_path()
     deck = Path(deck)
     _, nodes = node_table(deck.read_text())
-    from .brep.pool import usable_cores
+    from ..brep.pool import usable_cores
 
     env = {**os.environ, "OMP_NUM_THREADS": str(usable_cores())}
     t0 = time.perf_counter()
@@ -223,7 +223,7 @@ def compress(points: np.ndarray, tets: np.ndarray, youngs: float, poisson: float
     from skfem import Basis, ElementTetP1, ElementTetP2, ElementVector, asm, condense
     from skfem.models.elasticity import lame_parameters, linear_elasticity
 
-    from .budget import check_memory, fea_memory
+    from ..budget import check_memory, fea_memory
 
     _check_strain(strain)
     if solver not in ("auto", "direct", "amg"):
@@ -358,7 +358,7 @@ def _write_vtu(path: str | os.PathLike, mesh, basis, u: np.ndarray, vm: np.ndarr
     """Corner nodes with their displacement, and each element's mean von Mises (ParaView)."""
     import meshio
 
-    from .fileio import atomic_path
+    from ..io.files import atomic_path
 
     nodal = basis.nodal_dofs  # (3, vertices): the dofs of u_x, u_y, u_z at the mesh vertices
     displacement = np.stack([u[nodal[c]] for c in range(3)], axis=1)
