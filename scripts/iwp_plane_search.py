@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tpms_cad import make_spec  # noqa: E402
-from tpms_cad.brep.cells import crossing_clearance  # noqa: E402
+from tpms_cad.brep.planes import crossing_clearance  # noqa: E402
 
 N, REFINE = 192, 4  # plane grid, and samples per plane-grid step along each box edge
 

@@ -234,7 +234,8 @@ def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
     clearance: its B-rep's shortest edge measured 0.0207 L."""
     import numpy as np
 
-    from tpms_cad.brep.cells import build_skeleton, cut_planes, root_clearance, sample_lattice
+    from tpms_cad.brep.cells import build_skeleton, sample_lattice
+    from tpms_cad.brep.planes import cut_planes, root_clearance
 
     from helpers import occ_edge_lengths
 

@@ -14,8 +14,9 @@ from .errors import InputError, OutputError, ValidationError
 __version__ = "0.1.0"
 
 _LAZY = {
-    "unit_cell": "api", "lattice": "api", "build_brep": "api",
-    "export_step": "io.step", "make_spec": "spec",
+    "unit_cell": "api", "lattice": "api", "build_brep": "api", "build_stl": "api", "write_outputs": "api",
+    "export_step": "io.step", "make_spec": "spec", "check_step": "analysis.stepcheck",
+    "tet_mesh": "mesh.tets", "morphology": "analysis.morphology",
 }
 __all__ = ["__version__", "InputError", "ValidationError", "OutputError", *_LAZY]
 

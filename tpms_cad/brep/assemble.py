@@ -27,7 +27,7 @@ from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Edge, TopoDS_Face, TopoDS
 
 from ..errors import ValidationError
 from ..progress import Progress
-from .cells import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
+from .topology import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
 from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
 from .pool import ordered_map

@@ -24,7 +24,7 @@ from OCP.gp import gp_Pnt, gp_Pnt2d
 from scipy.spatial import cKDTree
 
 from ..errors import ValidationError
-from .cells import CellSkeleton, Chart, Curve, loop_points
+from .topology import CellSkeleton, Chart, Curve, loop_points
 from .fit import DEGREE, HeightSpline, SplineCurve, fit_curve, fit_height, greville, unique_knots
 
 POLE_COUNTS = (4, 5, 6, 7, 8, 10, 12, 14, 17, 20, 24, 28, 34, 40, 48)

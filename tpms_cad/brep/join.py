@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import CellSkeleton, Curve, Use, VertexRef, other_axes
+from .topology import CellSkeleton, Curve, Use, VertexRef, other_axes
 
 VertexClass = tuple  # (level, edge, root): a vertex up to its cell offset
 

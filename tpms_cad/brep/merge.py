@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cells import CellSkeleton, Chart, Use, VertexRef, cone_axes
+from .charts import cone_axes
+from .topology import CellSkeleton, Chart, Use, VertexRef
 
 # Unions up to this cone fit with few poles. The cone is the only guard of a one-to-one
 # projection along the new axis (no outline test); a fold would show in the deviation check.

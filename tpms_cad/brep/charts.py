@@ -1,0 +1,153 @@
+"""Skeleton stages in the boxes: the chart (one disk of a level surface) of each boundary loop,
+with the axis of its narrowest normal cone, and the cap loops on the cell's outer faces."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+from skimage.measure import marching_cubes
+
+from ..errors import ValidationError
+from .planes import MORE_BOXES
+from .topology import (CapLoop, CellSkeleton, Chart, EdgeKey, Segment, Use, VertexRef, box_faces, corner_ref,
+                       face_boundary_edges, loop_points, loops_of, other_axes, point_on_edge)
+
+
+def _box_uses(sk: CellSkeleton, box, level: int) -> list[tuple[Use, VertexRef, VertexRef]]:
+    uses = []
+    for face, off in box_faces(box, sk.m):
+        for key in sk.curves_on.get(face, []):
+            curve = sk.curves[key]
+            if curve.level == level:
+                uses.append((Use("curve", key, off, False), curve.start.shifted(off), curve.end.shifted(off)))
+    return uses
+
+
+def find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
+    m, L, delta = sk.m, sk.spec.cell_size, sk.delta
+    pending = []  # (box, level, loop, vertices, normals) of each chart, axes found in one batch
+    for box in np.ndindex(m, m, m):
+        ii = [sk.span(box[a]) for a in range(3)]
+        block = samples[np.ix_(*ii)]
+        origin = np.array([sk.node(k) for k in box])
+        for li, s in enumerate(sk.levels):
+            uses = _box_uses(sk, box, li)
+            loops = loops_of(uses) if uses else []
+            if not (block.min() < s < block.max()):
+                if loops:
+                    raise ValidationError(f"box {box}: curves but no surface")
+                continue
+            verts, faces, normals, _ = marching_cubes(block, s, spacing=(delta,) * 3)
+            verts += origin
+            comp = _components(len(verts), faces)
+            count = comp.max() + 1
+            if count != len(loops):
+                raise ValidationError(
+                    f"box {box} level {li}: {count} surface pieces but {len(loops)} boundary loops "
+                    "(a piece that is not a disk); " + MORE_BOXES)
+            tree = cKDTree(verts)
+            taken = set()
+            for loop in loops:
+                pts = loop_points(sk, loop)
+                _, near = tree.query(pts)
+                label = int(np.bincount(comp[near]).argmax())
+                if label in taken:
+                    raise ValidationError(f"box {box}: two loops bound one surface piece (an annulus)")
+                taken.add(label)
+                mask = comp == label
+                g = sk.spec.surface.field_gradient(verts[mask], L) * sk.signs[li]
+                pending.append((box, li, loop, verts[mask], g / np.linalg.norm(g, axis=1, keepdims=True)))
+    axes = cone_axes([p[4] for p in pending])
+    for (box, li, loop, verts, nrm), axis in zip(pending, axes):
+        cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
+        if cone > 80.0:
+            raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; " + MORE_BOXES)
+        sk.charts.append(Chart(box, li, loop, axis, cone, verts, nrm))
+
+
+def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 256) -> np.ndarray:
+    """For each set of unit normals, the axis of (nearly) the narrowest cone holding them.
+
+    Steps toward the worst-served normal with shrinking weights (Badoiu-Clarkson); it makes
+    the height fields flatter than the mean normal does (D at porosity 0.5: 68 -> 55 deg).
+    All charts go in one batch (padded with their own first normal) on an evenly strided
+    sample of `sample` to 2 `sample` normals each: the axis needs the spread, not every vertex."""
+    if not normals:
+        return np.zeros((0, 3))
+    picked = [n[:: max(1, len(n) // sample)] for n in normals]
+    size = max(len(p) for p in picked)
+    N = np.stack([np.concatenate([p, np.repeat(p[:1], size - len(p), axis=0)]) for p in picked])
+    w = np.stack([p.mean(axis=0) for p in picked])
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    rows = np.arange(len(N))
+    for k in range(iterations):
+        worst = N[rows, np.argmin(np.matmul(N, w[:, :, None])[..., 0], axis=1)]  # 4x einsum's speed
+        w = w + (worst - w) / (k + 2)
+        w /= np.linalg.norm(w, axis=1, keepdims=True)
+    return w
+
+
+def _components(count: int, faces: np.ndarray) -> np.ndarray:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
+    j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
+    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
+# --- caps on the outer faces ------------------------------------------------------------------
+def _inside(sk: CellSkeleton, pts: np.ndarray) -> np.ndarray:
+    f = sk.spec.surface.field(pts, sk.spec.cell_size)
+    if sk.spec.network == "sheet":
+        return np.abs(f) <= sk.spec.level
+    return f <= sk.spec.level
+
+
+def find_caps(sk: CellSkeleton) -> None:
+    """Loops of curves and straight edge pieces around the solid's regions on plane 0."""
+    m = sk.m
+    for axis in range(3):
+        for pb in range(m):
+            for pc in range(m):
+                face = (axis, 0, pb, pc)
+                uses = []
+                for key in sk.curves_on.get(face, []):
+                    curve = sk.curves[key]
+                    uses.append((Use("curve", key, (0, 0, 0), False), curve.start, curve.end))
+                for name, (edge, off) in face_boundary_edges(face, m).items():
+                    for seg in _edge_segments(sk, edge):
+                        uses.append((Use("segment", ("segment", edge, seg.index), off, False),
+                                     seg.start.shifted(off), seg.end.shifted(off)))
+                sk.caps[face] = [CapLoop(face, loop) for loop in loops_of(uses)] if uses else []
+
+
+def _edge_segments(sk: CellSkeleton, edge: EdgeKey) -> list[Segment]:
+    """Pieces of a template edge inside the solid, between roots and the edge's end nodes."""
+    if edge in sk.segments_on:
+        return sk.segments_on[edge]
+    axis, p, qb, qc = edge
+    b, c = other_axes(axis)
+    node0 = [0, 0, 0]
+    node0[axis], node0[b], node0[c] = p, qb, qc
+    node1 = list(node0)
+    node1[axis] += 1
+    points: list[tuple[float, VertexRef]] = [(sk.node(p), corner_ref(node0, sk.m))]
+    for li in range(len(sk.levels)):
+        for i, t in enumerate(sk.roots[(li, edge)]):
+            points.append((t, VertexRef(li, edge, i, (0, 0, 0))))
+    points.append((sk.node(p + 1), corner_ref(node1, sk.m)))
+    points.sort(key=lambda x: x[0])
+    out = []
+    for k in range(len(points) - 1):
+        (t0, v0), (t1, v1) = points[k], points[k + 1]
+        mid = point_on_edge(sk, edge, 0.5 * (t0 + t1))
+        if _inside(sk, mid[None])[0]:
+            a = point_on_edge(sk, edge, t0)
+            b_ = point_on_edge(sk, edge, t1)
+            seg = Segment(edge, len(out), v0, v1, np.stack([a, b_]))
+            sk.segments[("segment", edge, seg.index)] = seg
+            out.append(seg)
+    sk.segments_on[edge] = out
+    return out
