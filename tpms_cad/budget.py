@@ -24,7 +24,8 @@ GMSH_BYTES_PER_TRIANGLE = 1e3  # the surface mesh the volume is grown from
 TETS_PER_TRIANGLE = 2.5  # thin sheets: the volume mesh is a few layers under the surface mesh
 FEA_BASE_BYTES = 700e6  # Python, OCC, gmsh, scikit-fem loaded: a 1-cell P2 solve (48k unknowns) peaked at 1.12 GB
 # assembly (COO triplets, then CSR), the AMG hierarchy, von Mises; fitted on P2 runs of 48k-1.19M unknowns
-# (docs/memory.md), used for P1 too until measured (P1 has fewer unknowns per tet, more matrix per unknown)
+# (docs/memory.md); P1 measured 7.0, 8.1, 8.2 kB per unknown at 176k, 406k, 779k unknowns
+# (docs/fea_repetitions.md, N = 3-5), so 10 kB keeps it on the safe side there too
 FEA_BYTES_PER_DOF = {2: 10e3, 1: 10e3}
 LIMIT_ENV = "TPMS_CAD_MEMORY_LIMIT"  # bytes; overrides the memory available
 
