@@ -13,7 +13,8 @@ from dataclasses import asdict, dataclass
 from .field.connectivity import LevelRange
 from .field.connectivity import level_range as _level_range
 from .errors import InputError
-from .field.levelset import NETWORKS, solve_level, volume_fraction
+from .field.levelset import solve_level, volume_fraction
+from .field.network import Network
 from .field.surfaces import Surface, get_surface
 
 MAX_CELLS = 50
@@ -30,7 +31,7 @@ class LatticeSpec:
     """What to build: a resolved level constant and the box it fills."""
 
     surface: Surface
-    network: str
+    network: Network
     level: float
     volume_fraction: float
     cell_size: float
@@ -82,18 +83,17 @@ def tolerance_range(cell_size: float) -> tuple[float, float]:
     return max(TOLERANCE_RANGE[0] * cell_size, MIN_TOLERANCE), TOLERANCE_RANGE[1] * cell_size
 
 
-def porosity_range(surface: Surface, network: str) -> tuple[float, float]:
+def porosity_range(surface: Surface, network: str | Network) -> tuple[float, float]:
     """(lowest, highest) porosity where the network is one piece with open pores (open interval)."""
+    network = Network.parse(network)
     rng = level_range(surface, network)
-    if network == "sheet":
-        return 1.0 - volume_fraction(surface, rng.high, "sheet"), 1.0
-    return 1.0 - volume_fraction(surface, rng.high, "solid"), 1.0 - volume_fraction(surface, rng.low, "solid")
+    if network is Network.SHEET:
+        return 1.0 - volume_fraction(surface, rng.high, network), 1.0
+    return 1.0 - volume_fraction(surface, rng.high, network), 1.0 - volume_fraction(surface, rng.low, network)
 
 
-def level_range(surface: Surface, network: str) -> LevelRange:
-    if network not in NETWORKS:
-        raise InputError(f"unknown network {network!r}; valid: {', '.join(NETWORKS)}", param="network")
-    return _level_range(surface, network)
+def level_range(surface: Surface, network: str | Network) -> LevelRange:
+    return _level_range(surface, Network.parse(network))
 
 
 def _cells(cells: int | tuple[int, ...] | list[int]) -> tuple[int, int, int]:
@@ -126,7 +126,7 @@ def make_spec(
     type: str | None = None,
     *,
     equation: str | None = None,
-    network: str = "sheet",
+    network: str | Network = "sheet",
     porosity: float | None = None,
     level: float | None = None,
     cell_size: float = 1.0,
@@ -135,7 +135,7 @@ def make_spec(
 ) -> LatticeSpec:
     """Check every input and solve the level constant for the porosity (or the reverse)."""
     surface = get_surface(type, equation)
-    network = str(network).lower()
+    network = Network.parse(network)
     rng = level_range(surface, network)
     if not rng.low < rng.high:
         raise _no_valid_range(surface, network)

@@ -9,8 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..field.levelset import solve_level, volume_fraction
-from ..spec import level_range
+from ..field.network import Network
 from ..field.surfaces import Surface
+from ..spec import level_range
 
 TABLE_FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 10))  # 10 % ... 90 %
 
@@ -20,7 +21,7 @@ class Calibration:
     """c per volume fraction for one surface and network, and a fitted polynomial c(VF)."""
 
     surface: Surface
-    network: str
+    network: Network
     fractions: list[float]
     levels: list[float | None]  # None where the fraction is outside the valid range
     coefficients: list[float]  # highest power first (numpy.polyval order)
@@ -30,16 +31,17 @@ class Calibration:
     curve: list[tuple[float, float]]  # exact (c, VF) samples behind the fit and the plot
 
 
-def calibrate(surface: Surface, network: str = "sheet", degree: int = 7, samples: int = 48) -> Calibration:
+def calibrate(surface: Surface, network: str | Network = "sheet", degree: int = 7, samples: int = 48) -> Calibration:
     """Solve the table's levels exactly; fit c(VF) to exact (VF(c), c) samples of the valid range.
 
     Half the samples are fit nodes, the other half (between them) measure the fit's error.
     """
+    network = Network.parse(network)
     rng = level_range(surface, network)
-    lo = rng.low if network == "solid" else 0.0
+    lo = rng.low if network is Network.SOLID else 0.0
     cs = np.linspace(lo, rng.high, samples + 2)[1:-1]
     vfs = np.array([volume_fraction(surface, c, network) for c in cs])
-    vf_lo = volume_fraction(surface, rng.low, network) if network == "solid" else 0.0
+    vf_lo = volume_fraction(surface, rng.low, network) if network is Network.SOLID else 0.0
     vf_hi = volume_fraction(surface, rng.high, network)
     levels: list[float | None] = []
     for vf in TABLE_FRACTIONS:

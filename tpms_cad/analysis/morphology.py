@@ -27,8 +27,10 @@ from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
 from ..field.connectivity import percolates
-from ..spec import LatticeSpec
+from ..field.network import Network
+from ..field.numerics import newton_in_brackets
 from ..field.surfaces import TWO_PI, Surface
+from ..spec import LatticeSpec
 from .verify import level_set_distance
 
 BIOMEDICAL_PORE_UM = (100.0, 700.0)  # the chapter's window for bone ingrowth
@@ -70,12 +72,13 @@ def level_samples(surface: Surface, level: float, n: int = 128) -> LevelSamples:
         p = np.stack([u[i], u[j]], axis=1)
         point = np.zeros((len(s), 3))
         point[:, a], point[:, b] = p[:, 0], p[:, 1]
-        for _ in range(6):  # Newton along the line, kept in its bracket
-            point[:, axis] = s
-            fv = surface.value(point[:, 0], point[:, 1], point[:, 2]) - level
-            g = surface.gradient(point[:, 0], point[:, 1], point[:, 2])[:, axis]
-            step = np.divide(fv, g, out=np.zeros_like(fv), where=np.abs(g) > 1e-300)
-            s = np.clip(s - step, lo, lo + dt)
+
+        def along(t_: np.ndarray, index: np.ndarray, point=point, axis=axis) -> tuple[np.ndarray, np.ndarray]:
+            point[:, axis] = t_  # every root takes every step (stop=None): index is all of them
+            return (surface.value(point[:, 0], point[:, 1], point[:, 2]) - level,
+                    surface.gradient(point[:, 0], point[:, 1], point[:, 2])[:, axis])
+
+        s, _ = newton_in_brackets(along, lo, lo + dt, s, stop=None)
         point[:, axis] = s
         grad = surface.gradient(point[:, 0], point[:, 1], point[:, 2])
         w = np.abs(grad[:, axis]) / np.maximum(np.linalg.norm(grad, axis=1), 1e-300) * da
@@ -186,7 +189,7 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
     s = spec.surface
     scale = spec.cell_size / TWO_PI  # phase -> mm
     cells = int(np.prod(spec.cells))
-    levels = [-spec.level, spec.level] if spec.network == "sheet" else [spec.level]
+    levels = spec.network.levels(spec.level)
     samples = [level_samples(s, lv, lines) for lv in levels]
     area_phase = sum(sm.area for sm in samples)
     cloud = np.concatenate([sm.points for sm in samples])
@@ -195,7 +198,7 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
     H, K = H / scale, K / scale ** 2
     wsum = weights.sum()
 
-    if spec.network == "sheet":
+    if spec.network is Network.SHEET:
         mid = level_samples(s, 0.0, lines)
         # cell size 2 pi: verify's Newton projection then works in phase units
         t = (level_set_distance(s, TWO_PI, [-spec.level], mid.points)
@@ -210,7 +213,7 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
     # solid voxels: those within half a voxel diagonal of the solid, so walls stay closed
     reach = 0.5 * np.sqrt(3) * (TWO_PI / voxels) * np.linalg.norm(
         s.gradient(grid[..., 0], grid[..., 1], grid[..., 2]), axis=-1)
-    solid = (np.abs(F) <= spec.level + reach) if spec.network == "sheet" else (F <= spec.level + reach)
+    solid = spec.network.inside(F, spec.level, reach)
     void = ~solid
     tree = cKDTree(cloud, boxsize=TWO_PI + 1e-12)
     dist = np.zeros(F.shape)
@@ -225,7 +228,7 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
                                   * np.vstack([np.zeros(3), np.eye(3)])}).fun
     pore_mean = float(np.mean(_skeleton_values(void, dist)))
 
-    if spec.network == "sheet":
+    if spec.network is Network.SHEET:
         wall = sheet_wall
     else:
         inner = F <= spec.level

@@ -142,7 +142,7 @@ def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:
 def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: float = 0.002) -> StepCheck:
     """Read path and measure it against spec; .failures says what failed (empty: passed)."""
     shape = read_step(path)
-    levels = [-spec.level, spec.level] if spec.network == "sheet" else [spec.level]
+    levels = spec.network.levels(spec.level)
     lattice_box: Box = ((0.0, 0.0, 0.0), spec.box_size)
     check = check_brep(shape, spec.surface, spec.cell_size, levels, box=lattice_box)
     box = bounding_box(shape, 0.02 * spec.cell_size)

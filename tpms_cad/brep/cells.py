@@ -16,6 +16,7 @@ import numpy as np
 from skimage.measure import find_contours
 
 from ..errors import ValidationError
+from ..field.numerics import project_onto_levels
 from ..field.roots import bracketed_roots
 from ..spec import LatticeSpec
 from .charts import find_caps, find_charts
@@ -43,10 +44,7 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -
     candidates = cut_planes(spec, m)
     n = max(samples, 24 * max(len(f) for f in candidates))
     n = int(np.ceil(n / 24) * 24)  # multiples of 1/8 (and 1/6) land on samples
-    if spec.network == "sheet":
-        levels, signs = [-spec.level, spec.level], [-1.0, 1.0]
-    else:
-        levels, signs = [spec.level], [1.0]
+    levels, signs = spec.network.levels(spec.level), spec.network.signs()
     values = sample_lattice(spec, n)
     plane_sets = [np.array([int(round(f * n)) for f in fractions] + [n]) for fractions in candidates]
     if any(np.any(np.diff(planes) < 4) for planes in plane_sets):
@@ -175,16 +173,9 @@ def _refine_in_plane(sk: CellSkeleton, level: np.ndarray, pts: np.ndarray, axis:
                      iterations: int = 5) -> np.ndarray:
     """Newton onto F = level inside each point's box-face plane (the gradient's `axis`
     component dropped); level and axis per point, so every curve of the cell goes in one batch."""
-    surf, L = sk.spec.surface, sk.spec.cell_size
-    p = pts.copy()
-    keep = np.ones((len(p), 3))
-    keep[np.arange(len(p)), axis] = 0.0
-    for _ in range(iterations):
-        f = surf.field(p, L) - level
-        g = surf.field_gradient(p, L) * keep
-        g2 = np.einsum("ij,ij->i", g, g)
-        p -= (f / np.maximum(g2, 1e-300))[:, None] * g
-    return p
+    keep = np.ones((len(pts), 3))
+    keep[np.arange(len(pts)), axis] = 0.0
+    return project_onto_levels(sk.spec.surface, sk.spec.cell_size, pts, level, keep=keep, iterations=iterations)
 
 
 def _refine_batch(sk: CellSkeleton, pieces: list[tuple[np.ndarray, float, int]]) -> list[np.ndarray]:

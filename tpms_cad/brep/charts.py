@@ -99,10 +99,7 @@ def _components(count: int, faces: np.ndarray) -> np.ndarray:
 
 # --- caps on the outer faces ------------------------------------------------------------------
 def _inside(sk: CellSkeleton, pts: np.ndarray) -> np.ndarray:
-    f = sk.spec.surface.field(pts, sk.spec.cell_size)
-    if sk.spec.network == "sheet":
-        return np.abs(f) <= sk.spec.level
-    return f <= sk.spec.level
+    return sk.spec.network.inside(sk.spec.surface.field(pts, sk.spec.cell_size), sk.spec.level)
 
 
 def find_caps(sk: CellSkeleton) -> None:

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from ..errors import InputError
+from ..field.network import Network
 from ..field.surfaces import BUILTIN_SURFACES
 from ..io.files import check_writable, staged_outputs
 from ..progress import Progress
@@ -164,7 +165,7 @@ def cmd_types(args: argparse.Namespace) -> int:
 
     for s in BUILTIN_SURFACES.values():
         print(f"{s.name:10} {s.label:5} F = {s.expression}")
-        for net in ("sheet", "solid"):
+        for net in Network:
             lo, hi = porosity_range(s, net)
             r = level_range(s, net)
             print(f"{'':17}{net:6}: {r.low:.4f} < c < {r.high:.4f},  {lo:.4f} < porosity < {hi:.4f}")

@@ -20,6 +20,7 @@ from importlib import resources
 
 import numpy as np
 
+from .network import Network
 from .surfaces import TWO_PI, Surface
 
 _PERCOLATION_GRID = 48  # samples per period; the test grid spans two periods per axis
@@ -138,7 +139,7 @@ def valid_level_range(surface: Surface, network: str) -> LevelRange:
     """
     field = _double_period_field(surface)
     crit = critical_values(surface)
-    if network == "sheet":
+    if Network.parse(network) is Network.SHEET:
         bounds = _distinct(sorted([0.0] + [abs(v) for v in crit]))  # -c passes the negative ones
         ok = [_sheet_ok(field, 0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])]
         high = 0.0

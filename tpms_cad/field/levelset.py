@@ -26,11 +26,13 @@ from functools import lru_cache
 import numpy as np
 
 from ..errors import InputError
+from .network import Network
+from .numerics import newton_in_brackets
 from .roots import bracketed_roots
 from .surfaces import TWO_PI, Surface
 from .symmetry import line_orbits
 
-NETWORKS = ("sheet", "solid")
+NETWORKS = tuple(n.value for n in Network)
 DEFAULT_LINES = 256
 _CHUNK = 1024  # lines per evaluation of F when sampling
 _COARSE_LINES = 64  # where the Newton solve starts: ~1e-3 from the n = 256 root, in milliseconds
@@ -96,32 +98,14 @@ def _below(surface: Surface, level: float, n: int, m: int) -> tuple[float, float
 
 
 def _refine_roots(surface: Surface, X: np.ndarray, Y: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                  f_lo: np.ndarray, f_hi: np.ndarray, level: float,
-                  iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """Roots of F(X, Y, z) = level in [lo, hi] (bracketed): Newton, kept inside the bracket.
+                  f_lo: np.ndarray, f_hi: np.ndarray, level: float) -> tuple[np.ndarray, np.ndarray]:
+    """Roots of F(X, Y, z) = level in [lo, hi] (bracketed), from the secant point; a root stops
+    once its step is below 1e-14 (the next would be below rounding). Returns the roots and dF/dZ
+    at each one's last iterate (the slope's weights)."""
+    def along_z(z: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return surface.value(X[index], Y[index], z) - level, surface.gradient_z(X[index], Y[index], z)
 
-    A root leaves the iteration once its step is below 1e-14 (the next one would be below
-    rounding). Returns the roots and dF/dZ at each one's last iterate (the slope's weights).
-    """
-    z = lo + (hi - lo) * f_lo / (f_lo - f_hi)
-    fz = np.zeros_like(z)
-    active = np.arange(z.size)
-    for _ in range(iterations):
-        za = z[active]
-        f = surface.value(X[active], Y[active], za) - level
-        d = surface.gradient_z(X[active], Y[active], za)
-        step = np.divide(f, d, out=np.zeros_like(f), where=np.abs(d) > 1e-300)
-        z[active] = np.clip(za - step, lo[active], hi[active])
-        fz[active] = d
-        active = active[np.abs(step) > 1e-14]
-        if active.size == 0:
-            break
-    return z, fz
-
-
-def _check_network(network: str) -> None:
-    if network not in NETWORKS:
-        raise InputError(f"unknown network '{network}'; valid: {', '.join(NETWORKS)}")
+    return newton_in_brackets(along_z, lo, hi, lo + (hi - lo) * f_lo / (f_lo - f_hi))
 
 
 def volume_fraction(surface: Surface, level: float, network: str = "sheet", n: int = DEFAULT_LINES) -> float:
@@ -132,9 +116,9 @@ def volume_fraction(surface: Surface, level: float, network: str = "sheet", n: i
 def volume_fraction_slope(surface: Surface, level: float, network: str = "sheet",
                           n: int = DEFAULT_LINES) -> tuple[float, float]:
     """(VF(c), dVF/dc) from one set of roots; the slope makes Newton steps on VF cheap."""
-    _check_network(network)
+    network = Network.parse(network)
     c = float(level)
-    if network == "solid":
+    if network is Network.SOLID:
         return _below(surface, c, n, n)
     if c <= 0:
         return 0.0, 0.0
@@ -150,7 +134,7 @@ def solve_level(surface: Surface, volume_fraction_target: float, network: str, b
     (cheap, ~1e-3 off), safeguarded by bisection (roots.py): VF jumps by up to ~2e-6 where
     grazing lines gain a root pair, and there the bracket still closes on the jump.
     """
-    _check_network(network)
+    network = Network.parse(network)
     lo, hi = bounds
     target = float(volume_fraction_target)
     vf_lo, vf_hi = volume_fraction(surface, lo, network, n), volume_fraction(surface, hi, network, n)

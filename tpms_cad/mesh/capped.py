@@ -14,6 +14,7 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
+from ..field.numerics import project_onto_levels
 from ..progress import Progress
 from ..spec import LatticeSpec
 
@@ -30,16 +31,8 @@ class MeshResult:
 
 
 def implicit_solid(spec: LatticeSpec, points: np.ndarray) -> np.ndarray:
-    """phi(points) < 0 inside the solid; smooth across the sheet's mid-surface.
-
-    For the sheet, (F^2 - c^2) / (2c) has the same zero set as |F| - c but no kink at F = 0,
-    so marching cubes interpolates it accurately even where the sheet is only a voxel thick.
-    """
-    f = spec.surface.field(points, spec.cell_size)
-    c = spec.level
-    if spec.network == "sheet":
-        return (f * f - c * c) / (2.0 * c)
-    return f - c
+    """phi(points) < 0 inside the solid; smooth across the sheet's mid-surface (Network.signed)."""
+    return spec.network.signed(spec.surface.field(points, spec.cell_size), spec.level)
 
 
 def _grid_axes(spec: LatticeSpec, resolution: int) -> list[np.ndarray]:
@@ -99,15 +92,9 @@ def project_to_levels(spec: LatticeSpec, verts: np.ndarray, h: float, iterations
     movable = ~on_grid
     p = verts[movable].copy()
     fixed = (np.abs(p) < 1e-9 * h) | (np.abs(p - box) < 1e-9 * h)  # coordinates on a box plane
-    f = spec.surface.field(p, spec.cell_size)
-    target = spec.level * (np.sign(f) if spec.network == "sheet" else 1.0)
-    for _ in range(iterations):
-        f = spec.surface.field(p, spec.cell_size)
-        g = spec.surface.field_gradient(p, spec.cell_size)
-        g[fixed] = 0.0
-        g2 = np.einsum("ij,ij->i", g, g)
-        step = np.divide(f - target, g2, out=np.zeros_like(f), where=g2 > 1e-300)[:, None] * g
-        p -= np.clip(step, -0.5 * h, 0.5 * h)
+    target = spec.network.nearest_level(spec.surface.field(p, spec.cell_size), spec.level)
+    p = project_onto_levels(spec.surface, spec.cell_size, p, target, keep=~fixed, iterations=iterations,
+                            max_step=0.5 * h)
     out = verts.copy()
     out[movable] = np.clip(p, 0.0, box)
     return out
