@@ -106,8 +106,9 @@ def _plane_faces(shape):
     from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.GeomAbs import GeomAbs_Plane
 
-    from tpms_cad.analysis.verify import _faces, face_area
-    return [face_area(f) for f in _faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Plane]
+    from tpms_cad.analysis.verify import face_area
+    from tpms_cad.occtools import faces
+    return [face_area(f) for f in faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Plane]
 
 
 def _regions_on_outer_faces(spec, n=400):

@@ -15,7 +15,7 @@ from tpms_cad.mesh.faceted import faceted_solid
 from tpms_cad.io.stl import write_stl
 from tpms_cad.mesh.capped import capped_mesh
 from tpms_cad.analysis.stepcheck import check_step, read_step, spec_for_file
-from tpms_cad.analysis.verify import _faces
+from tpms_cad.occtools import faces as _faces
 
 from helpers import run_cli as run
 from helpers import run_process

@@ -5,11 +5,24 @@ read files earlier ones wrote)."""
 from __future__ import annotations
 
 import doctest
+import functools
 import os
 import re
 from pathlib import Path
 
+import pytest
+
+from tpms_cad import api
+
 ROOT = Path(__file__).resolve().parents[1]
+# The two documents build the same cells (the diamond 0.6 cell, the 2x2x2 gyroid 0.7): each set of
+# inputs is built once for both, as tests/helpers.built does for the rest of the suite.
+_BUILD_ONCE = functools.lru_cache(maxsize=None)(api.build_brep)
+
+
+@pytest.fixture(autouse=True)
+def _shared_builds(monkeypatch):
+    monkeypatch.setattr(api, "build_brep", _BUILD_ONCE)
 
 
 def _blocks(path: Path, language: str) -> list[str]:

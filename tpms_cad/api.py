@@ -20,12 +20,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from OCP.TopoDS import TopoDS_Shape
 
+from .analysis.verify import BrepCheck, check_brep, judge
 from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
 from .brep.cells import build_skeleton
 from .errors import ValidationError
 from .progress import Progress
 from .spec import LatticeSpec, make_spec
-from .analysis.verify import BrepCheck, check_brep, judge
 
 if TYPE_CHECKING:
     import trimesh
@@ -106,7 +106,18 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
                progress: Progress | None = None) -> BrepResult:
     """Fit, assemble and measure: every chart and curve with the fewest poles that keep its
     share of the tolerance, fitted again with smaller shares (up to three fits) when the
-    independent check finds a face beyond DEVIATION_SHARE or a volume-fraction bias."""
+    independent check finds a face beyond DEVIATION_SHARE or a volume-fraction bias.
+
+    Args:
+        spec: what to build (make_spec).
+        keep_fragments: keep the small corner pieces a periodic cut leaves as extra solids
+            (dropped and reported otherwise).
+        boxes: cut each cell into boxes x boxes x boxes instead of the type's own planes.
+    Returns:
+        BrepResult: the OCC shape, everything measured, failures() (empty when it passed).
+    Raises:
+        ValidationError: no solid could be built (the message says what may help).
+    """
     progress = progress or Progress.quiet()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -156,7 +167,15 @@ def _build(type: str | None, cells, **kw) -> Solid | Compound:
 def unit_cell(type: str | None = "gyroid", *, porosity: float | None = None, level: float | None = None,
               network: str = "sheet", cell_size: float = 1.0, tolerance: float | None = None,
               equation: str | None = None, keep_fragments: bool = False, force: bool = False) -> Solid | Compound:
-    """One TPMS cell as a closed B-rep solid of B-spline faces and planar caps (mm)."""
+    """One TPMS cell as a closed B-rep solid of B-spline faces and planar caps (mm).
+
+    Args: as make_spec (type, porosity or level, network, cell_size, tolerance, equation);
+        keep_fragments as build_brep; force: return a body that failed its checks.
+    Returns:
+        build123d Solid (a Compound when fragments are kept).
+    Raises:
+        InputError: bad input. ValidationError: the body failed its checks and force is False.
+    """
     return _build(type, 1, porosity=porosity, level=level, network=network, cell_size=cell_size,
                   tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force)
 
@@ -165,7 +184,14 @@ def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 
             level: float | None = None, network: str = "sheet", cell_size: float = 1.0,
             tolerance: float | None = None, equation: str | None = None, keep_fragments: bool = False,
             force: bool = False) -> Solid | Compound:
-    """An N x N x N (or NX x NY x NZ) lattice; the cell's fitted geometry is reused by translation."""
+    """An N x N x N (or NX x NY x NZ) lattice; the cell's fitted geometry is reused by translation.
+
+    Args: cells, then as unit_cell.
+    Returns:
+        build123d Solid (a Compound when fragments are kept).
+    Raises:
+        InputError: bad input. ValidationError: the body failed its checks and force is False.
+    """
     return _build(type, cells, porosity=porosity, level=level, network=network, cell_size=cell_size,
                   tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force)
 
@@ -270,10 +296,11 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
         InputError: an output that does not fit the result (stl= for a B-rep, step= for a mesh).
     """
     from .errors import InputError
-    from .io.files import atomic_output, staged_outputs, staged_path
+    from .io.files import atomic_output, check_outputs, staged_outputs, staged_path
     from .io.preview import render_png
 
     progress = progress or Progress.quiet()
+    check_outputs(step=step, stl=stl, preview=preview, mesh=mesh, report=report)
     is_brep = isinstance(result, BrepResult)
     if (stl if is_brep else step) is not None:
         raise InputError(f"a {'B-rep' if is_brep else 'mesh'} is written as {'STEP' if is_brep else 'STL'}, "

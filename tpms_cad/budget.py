@@ -65,11 +65,9 @@ def _triangles_per_cell(spec: LatticeSpec, resolution: int, probe: int = 16) -> 
     scales with the surface area over h^2, so with resolution squared."""
     from skimage.measure import marching_cubes
 
-    from .mesh.capped import implicit_solid
-
     g = (np.arange(probe + 1) / probe) * spec.cell_size
     pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1)
-    phi = implicit_solid(spec, pts)
+    phi = spec.network.signed(spec.surface.field(pts, spec.cell_size), spec.level)
     if not (phi.min() < 0 < phi.max()):
         return 6.0 * 2 * resolution**2  # caps only
     _, faces, _, _ = marching_cubes(phi, level=0.0)

@@ -10,9 +10,9 @@ import math
 import numbers
 from dataclasses import asdict, dataclass
 
+from .errors import InputError
 from .field.connectivity import LevelRange
 from .field.connectivity import level_range as _level_range
-from .errors import InputError
 from .field.levelset import solve_level, volume_fraction
 from .field.network import Network
 from .field.surfaces import Surface, get_surface
@@ -133,7 +133,21 @@ def make_spec(
     cells: int | tuple[int, ...] = 1,
     tolerance: float | None = None,
 ) -> LatticeSpec:
-    """Check every input and solve the level constant for the porosity (or the reverse)."""
+    """Check every input and solve the level constant for the porosity (or the reverse).
+
+    Args:
+        type: a built-in type (gyroid, diamond, primitive, iwp, frd, lidinoid, or P, G, D, I-WP, ...),
+            or None with equation.
+        equation: your own 2 pi-periodic F(X, Y, Z), X = 2 pi x / L.
+        network: "sheet" (-c <= F <= c) or "solid" (F <= c), or a Network.
+        porosity / level: exactly one; the other is solved (valid ranges depend on type and network).
+        cell_size: cell edge in mm; cells: N or (NX, NY, NZ); tolerance: allowed deviation in mm
+            (default 1e-3 x cell size).
+    Returns:
+        LatticeSpec, the one validated description every builder takes.
+    Raises:
+        InputError: any input outside its range; the message names the parameter and the range.
+    """
     surface = get_surface(type, equation)
     network = Network.parse(network)
     rng = level_range(surface, network)

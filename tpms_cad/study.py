@@ -47,8 +47,8 @@ def run_case(case: Case, out: str) -> dict:
     """Build, check, write and measure one case; never raises (errors go in the record)."""
     import time
 
-    from .api import build_brep, build_stl, write_outputs
     from .analysis.morphology import morphology
+    from .api import build_brep, build_stl, write_outputs
     from .spec import make_spec
 
     folder = Path(out)
@@ -158,7 +158,8 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
 def _on_dask(address: str, todo: list[Case], folder: Path):
     """(case, record) as the cluster finishes them; run_case never raises, so neither does this
     for a failed case (a lost worker is Dask's to retry)."""
-    from distributed import Client, as_completed as finished
+    from distributed import Client
+    from distributed import as_completed as finished
 
     with Client(address) as client:
         futures = {client.submit(run_case, c, str(folder), pure=False): c for c in todo}

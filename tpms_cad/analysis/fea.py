@@ -291,9 +291,9 @@ def compress(points: np.ndarray, tets: np.ndarray, youngs: float, poisson: float
 
 
 def _skfem_mesh(points: np.ndarray, tets: np.ndarray):
+    import meshio
     from skfem import MeshTet
     from skfem.io.meshio import from_meshio
-    import meshio
 
     if tets.shape[1] == 10:
         return from_meshio(meshio.Mesh(points, [("tetra10", tets)])), 2

@@ -185,7 +185,16 @@ def _verdict(porosity: float, pore_mean_mm: float, cell_size: float) -> tuple[st
 
 
 def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphology:
-    """Measure spec's structure (module doc says how); totals for the whole lattice."""
+    """Porosity, surface area, walls, pores, interconnectivity and curvature of spec's structure
+    (the module doc says how each is measured); totals are for the whole lattice.
+
+    Args:
+        spec: the structure (make_spec).
+        lines: lines per axis for the level-surface samples (area, curvature).
+        voxels: voxels per cell edge for the pore and wall maps (refined for thin sheets).
+    Returns:
+        Morphology, with as_dict() for reports and the biomedical verdict for the cell size.
+    """
     s = spec.surface
     scale = spec.cell_size / TWO_PI  # phase -> mm
     cells = int(np.prod(spec.cells))

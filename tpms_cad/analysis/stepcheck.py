@@ -14,11 +14,11 @@ from OCP.IFSelect import IFSelect_RetDone
 from OCP.STEPControl import STEPControl_Reader
 
 from ..errors import InputError
-from ..io.step import read_step_parameters
+from ..field.surfaces import SURFACE_NAMES
 from ..io.files import require_file
+from ..io.step import read_step_parameters
 from ..quiet import c_stdout_silenced
 from ..spec import LatticeSpec, make_spec
-from ..field.surfaces import SURFACE_NAMES
 from .verify import Box, BrepCheck, bounding_box, check_brep, judge
 
 
@@ -140,7 +140,19 @@ def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:
 
 
 def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: float = 0.002) -> StepCheck:
-    """Read path and measure it against spec; .failures says what failed (empty: passed)."""
+    """Read any STEP file and measure it against the lattice it should be.
+
+    Args:
+        path: the STEP file (ours or another tool's); its origin must be the lattice's corner.
+        spec: what it should be (make_spec, or spec_for_file to take it from our header).
+        max_fraction_error: allowed |volume fraction - target|.
+    Returns:
+        StepCheck: validity, solids, shells, free edges, faces by kind, volume fraction,
+        deviation from the level surfaces, tolerances, bounding box; .failures lists what
+        failed (empty: passed).
+    Raises:
+        InputError: the file is missing or not a readable STEP solid.
+    """
     shape = read_step(path)
     levels = spec.network.levels(spec.level)
     lattice_box: Box = ((0.0, 0.0, 0.0), spec.box_size)

@@ -11,20 +11,18 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from OCP.BRep import BRep_Tool
+from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepCheck import BRepCheck_Analyzer
 from OCP.BRepGProp import BRepGProp
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
+from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
 from OCP.GeomAbs import GeomAbs_Plane
-from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.GProp import GProp_GProps
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp, TopExp_Explorer
-from OCP.TopLoc import TopLoc_Location
-from OCP.TopoDS import TopoDS
-from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
 
 from ..field.surfaces import Surface
+from ..occtools import faces, max_tolerance, triangles, triangulation
 
 
 @dataclass
@@ -55,13 +53,6 @@ def _count(shape, kind) -> int:
         n += 1
         exp.Next()
     return n
-
-
-def _faces(shape):
-    exp = TopExp_Explorer(shape, TopAbs_FACE)
-    while exp.More():
-        yield TopoDS.Face(exp.Current())
-        exp.Next()
 
 
 def _surface_kind(face) -> str:
@@ -99,18 +90,6 @@ def face_area(face) -> float:
     return props.Mass()
 
 
-def max_tolerance(shape, kind) -> float:
-    """The largest tolerance of the shape's edges (kind TopAbs_EDGE) or vertices."""
-    exp = TopExp_Explorer(shape, kind)
-    worst = 0.0
-    while exp.More():
-        s = exp.Current()
-        tol = BRep_Tool.Tolerance_s(TopoDS.Edge(s)) if kind == TopAbs_EDGE else BRep_Tool.Tolerance_s(TopoDS.Vertex(s))
-        worst = max(worst, tol)
-        exp.Next()
-    return worst
-
-
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
@@ -134,28 +113,16 @@ def is_cap(face, box: Box | None, tol: float) -> bool:
     return False
 
 
-def _triangulation(face):
-    """(nodes as an array, the triangulation, its placement) of a meshed face, or None."""
-    loc = TopLoc_Location()
-    tri = BRep_Tool.Triangulation_s(face, loc)
-    if tri is None:
-        return None
-    trsf = loc.Transformation()
-    nodes = np.array([[p.X(), p.Y(), p.Z()] for p in
-                      (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
-    return nodes, tri, trsf
-
-
 def face_sample_points(shape, deflection: float, box: Box | None = None,
                        tol: float = 1e-6) -> list[np.ndarray]:
     """Points inside each non-cap face: its triangulation nodes and the surface points at the
     (u, v) centroids of its triangles, so a flat facet is measured away from its corners too."""
     BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
     out = []
-    for face in _faces(shape):
+    for face in faces(shape):
         if is_cap(face, box, tol):
             continue
-        meshed = _triangulation(face)
+        meshed = triangulation(face)
         if meshed is None:
             continue
         nodes, tri, trsf = meshed
@@ -163,7 +130,7 @@ def face_sample_points(shape, deflection: float, box: Box | None = None,
         if tri.HasUVNodes():
             surf = BRepAdaptor_Surface(face)
             uv = np.array([[q.X(), q.Y()] for q in (tri.UVNode(i) for i in range(1, tri.NbNodes() + 1))])
-            corners = np.array([tri.Triangle(k).Get() for k in range(1, tri.NbTriangles() + 1)]) - 1
+            corners = triangles(tri)
             centroids = uv[corners].mean(axis=1)
             pts.append(np.array([[p.X(), p.Y(), p.Z()] for p in
                                  (surf.Value(u, v).Transformed(trsf) for u, v in centroids)]))
@@ -174,6 +141,9 @@ def face_sample_points(shape, deflection: float, box: Box | None = None,
 def level_set_distance(surface: Surface, cell_size: float, levels: list[float], points: np.ndarray,
                        iterations: int = 60) -> np.ndarray:
     """Distance from each point to the nearest of the level sets F = s (Newton along grad F).
+
+    Deliberately its own Newton, not field.numerics' projection that built the geometry: the
+    check must not share code with what it checks.
 
     Iterates until every step is below 1e-12 L (a fixed count under-reported points far from
     the surface: 8 steps from 99 L off a sphere stop 0.01 L short). A point still moving after
@@ -208,11 +178,11 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
     template cell and a few copies); validity, counts, volume and tolerances are always
     taken on the whole shape."""
     kinds: dict[str, int] = {}
-    for face in _faces(shape):
+    for face in faces(shape):
         k = _surface_kind(face)
         kinds[k] = kinds.get(k, 0) + 1
     measured = shape if sample is None else sample
-    smallest = min((face_area(face) for face in _faces(measured)), default=np.inf)
+    smallest = min((face_area(face) for face in faces(measured)), default=np.inf)
     result = BrepCheck(
         valid=bool(BRepCheck_Analyzer(shape).IsValid()),
         solids=_count(shape, TopAbs_SOLID),
@@ -240,7 +210,7 @@ def bounding_box(shape, deflection: float) -> Box:
     """The box of the faces as bounded by their edges, from triangulation nodes (which lie on
     the faces): not the untrimmed surfaces', not the control points', not widened by tolerances."""
     BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
-    clouds = [m[0] for m in map(_triangulation, _faces(shape)) if m is not None]
+    clouds = [m[0] for m in map(triangulation, faces(shape)) if m is not None]
     if not clouds:
         raise ValueError("the shape has no meshable faces")
     pts = np.concatenate(clouds)

@@ -15,22 +15,31 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from skimage.measure import points_in_poly
 from OCP.BRep import BRep_Builder
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeVertex
 from OCP.BRepGProp import BRepGProp
 from OCP.Geom import Geom_Plane
 from OCP.Geom2d import Geom2d_Line
-from OCP.GProp import GProp_GProps
 from OCP.gp import gp_Ax3, gp_Dir, gp_Dir2d, gp_Pnt, gp_Pnt2d, gp_Vec
-from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Edge, TopoDS_Face, TopoDS_Shell, TopoDS_Solid, TopoDS_Vertex, TopoDS_Wire
+from OCP.GProp import GProp_GProps
+from OCP.TopoDS import (
+    TopoDS,
+    TopoDS_Compound,
+    TopoDS_Edge,
+    TopoDS_Face,
+    TopoDS_Shell,
+    TopoDS_Solid,
+    TopoDS_Vertex,
+    TopoDS_Wire,
+)
+from skimage.measure import points_in_poly
 
 from ..errors import ValidationError
 from ..progress import Progress
-from .topology import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
 from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
 from .pool import ordered_map
+from .topology import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
 
 Cell = tuple[int, int, int]
 EDGE_TOLERANCE_MARGIN = 1.25  # edge tolerance = margin x the largest gap measured along it

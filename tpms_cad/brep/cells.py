@@ -23,8 +23,18 @@ from .charts import find_caps, find_charts
 from .join import join_curves
 from .merge import merge_charts
 from .planes import FALLBACK_BOXES, MORE_BOXES, cut_planes, root_clearance
-from .topology import (CellSkeleton, Curve, EdgeKey, FaceKey, VertexRef, face_boundary_edges, other_axes,
-                       point_on_edge, root_point, template_keys)
+from .topology import (
+    CellSkeleton,
+    Curve,
+    EdgeKey,
+    FaceKey,
+    VertexRef,
+    face_boundary_edges,
+    other_axes,
+    point_on_edge,
+    root_point,
+    template_keys,
+)
 
 
 def sample_lattice(spec: LatticeSpec, n: int) -> np.ndarray:

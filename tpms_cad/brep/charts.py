@@ -9,8 +9,22 @@ from skimage.measure import marching_cubes
 
 from ..errors import ValidationError
 from .planes import MORE_BOXES
-from .topology import (CapLoop, CellSkeleton, Chart, EdgeKey, Segment, Use, VertexRef, box_faces, corner_ref,
-                       face_boundary_edges, loop_points, loops_of, other_axes, point_on_edge)
+from .topology import (
+    CapLoop,
+    CellSkeleton,
+    Chart,
+    EdgeKey,
+    Segment,
+    Use,
+    VertexRef,
+    box_faces,
+    corner_ref,
+    face_boundary_edges,
+    loop_points,
+    loops_of,
+    other_axes,
+    point_on_edge,
+)
 
 
 def _box_uses(sk: CellSkeleton, box, level: int) -> list[tuple[Use, VertexRef, VertexRef]]:
@@ -62,7 +76,7 @@ def find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
         cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
         if cone > 80.0:
             raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; " + MORE_BOXES)
-        sk.charts.append(Chart(box, li, loop, axis, cone, verts, nrm))
+        sk.charts.append(Chart(box, li, loop, axis, verts, nrm))
 
 
 def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 256) -> np.ndarray:

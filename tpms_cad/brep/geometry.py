@@ -16,16 +16,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from skimage.measure import points_in_poly
 from OCP.collections import Array1_double, Array1_gp_Pnt, Array1_gp_Pnt2d, Array1_int, Array2_gp_Pnt
 from OCP.Geom import Geom_BSplineCurve, Geom_BSplineSurface
 from OCP.Geom2d import Geom2d_BSplineCurve
 from OCP.gp import gp_Pnt, gp_Pnt2d
 from scipy.spatial import cKDTree
+from skimage.measure import points_in_poly
 
 from ..errors import ValidationError
-from .topology import CellSkeleton, Chart, Curve, loop_points
 from .fit import DEGREE, HeightSpline, SplineCurve, fit_curve, fit_height, greville, unique_knots
+from .topology import CellSkeleton, Chart, Curve, loop_points
 
 POLE_COUNTS = (4, 5, 6, 7, 8, 10, 12, 14, 17, 20, 24, 28, 34, 40, 48)
 

@@ -77,7 +77,7 @@ def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
             if loop is None:
                 continue
             a, b = charts[i], charts[j]
-            merged[i] = Chart(a.box, a.level, loop, axes[k], cones[k],
+            merged[i] = Chart(a.box, a.level, loop, axes[k],
                               np.concatenate([a.mesh_vertices, b.mesh_vertices]), normals[k])
             absorbed.add(j)
         if not merged:

@@ -8,7 +8,6 @@ import numpy as np
 
 from ..spec import LatticeSpec
 
-
 # Cut planes per cell (fractions of L) where every chart of the type is a disk and a height
 # field; a type may list several sets, and each spec takes the one whose box edges the surface
 # crosses farthest from the box corners and from its other crossings (see `root_clearance`).

@@ -84,7 +84,6 @@ class Chart:
     level: int
     loop: list[Use]
     normal: np.ndarray  # axis of the narrowest cone of its outward normals (unit): the height direction
-    cone_deg: float
     mesh_vertices: np.ndarray  # marching-cubes vertices of the chart (template coords)
     mesh_normals: np.ndarray
 

@@ -24,7 +24,7 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised like Ctrl-C so the same clean-up runs (no temp file left behind)."""
 
 
-def _on_sigterm(signum, frame) -> None:
+def _on_sigterm(_signum, _frame) -> None:
     raise Terminated()
 
 

@@ -84,9 +84,9 @@ def _porosities(text: list[str]) -> list[float]:
 def cmd_study(args: argparse.Namespace) -> int:
     import shlex
 
+    from ..field.surfaces import get_surface
     from ..spec import check_cell_size
     from ..study import Case, run_study
-    from ..field.surfaces import get_surface
 
     names = [get_surface(t).name for t in args.types]
     porosities = _porosities(args.porosity)
@@ -124,8 +124,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 # --- calibrate ------------------------------------------------------------------------------
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from ..analysis.calibrate import calibrate, plot_curves, table_csv, table_text
-    from ..io.files import atomic_output
     from ..field.surfaces import get_surface
+    from ..io.files import atomic_output
 
     for out, suffix in ((args.csv, ".csv"), (args.plot, ".png")):
         if out:

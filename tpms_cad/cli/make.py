@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from ..io.files import check_writable
+from ..io.files import check_outputs
 from ..progress import Progress
 from .options import spec_from
 
@@ -18,9 +18,7 @@ def cmd_stl(args: argparse.Namespace) -> int:
     from ..api import build_stl, write_outputs
     from ..budget import check_memory, stl_memory
 
-    check_writable(args.output, (".stl",))
-    if args.preview:
-        check_writable(args.preview, (".png",))
+    check_outputs(stl=args.output, preview=args.preview)
     if not 8 <= args.resolution <= 400:
         raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {args.resolution}")
     progress = Progress(False if args.quiet else None)
@@ -56,15 +54,8 @@ def cmd_stl(args: argparse.Namespace) -> int:
 def cmd_brep(args: argparse.Namespace) -> int:
     from ..api import build_brep, write_outputs
     from ..budget import brep_memory, check_memory
-    from ..mesh.tets import MESH_SUFFIXES
 
-    check_writable(args.output, (".step", ".stp"))
-    if args.report:
-        check_writable(args.report, (".json",))
-    if args.mesh:
-        check_writable(args.mesh, MESH_SUFFIXES)
-    if args.preview:
-        check_writable(args.preview, (".png",))
+    check_outputs(step=args.output, report=args.report, mesh=args.mesh, preview=args.preview)
     progress = Progress(False if args.quiet else None)
     spec = spec_from(args, default_cells=2 if args.command == "lattice" else 1)
     if args.command == "unitcell" and spec.cells != (1, 1, 1):
@@ -149,12 +140,12 @@ def print_mesh(m: dict) -> None:
 
 
 def cmd_mesh(args: argparse.Namespace) -> int:
-    from ..io.step import read_step_parameters
-    from ..mesh.tets import MESH_SUFFIXES, tet_mesh
     from ..io.files import require_file
+    from ..io.step import read_step_parameters
+    from ..mesh.tets import tet_mesh
     from ..spec import check_cell_size
 
-    check_writable(args.output, MESH_SUFFIXES)
+    check_outputs(mesh=args.output)
     require_file(args.file)
     if not 0 <= args.curvature <= 100:
         raise InputError(f"--curvature must be from 0 (off) to 100 elements per 2 pi, got {args.curvature}")
@@ -170,8 +161,8 @@ def cmd_mesh(args: argparse.Namespace) -> int:
     progress = Progress(False if args.quiet else None)
     load = None
     if args.deck:
-        from ..io.deck import Compression
         from ..analysis.fea import _check_strain, material
+        from ..io.deck import Compression
 
         if Path(args.output).suffix.lower() != ".inp":
             raise InputError("--deck compression writes an Abaqus .inp; give -o job.inp")

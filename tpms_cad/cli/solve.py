@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError, ValidationError
-from ..io.files import check_writable
+from ..io.files import check_outputs
 from ..progress import Progress
 from .options import spec_from
 
@@ -21,7 +21,7 @@ def cmd_fea(args: argparse.Namespace) -> int:
 
     E, nu = material(args.material, args.youngs, args.poisson)
     if args.vtu:
-        check_writable(args.vtu, (".vtu",))
+        check_outputs(vtu=args.vtu)
     progress = Progress(False if args.quiet else None)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="tpms-cad-fea-") as tmp:
@@ -71,8 +71,8 @@ def _fea_in_calculix(args, step, folder: Path, design, E: float, nu: float, cell
     """The same test as a compression deck run by CalculiX (a cross-check on the built-in solver)."""
     from dataclasses import asdict
 
-    from ..io.deck import Compression
     from ..analysis.fea import _check_strain, calculix, ccx_path, curvature_elements
+    from ..io.deck import Compression
     from ..mesh.tets import tet_mesh
 
     ccx_path()

@@ -63,11 +63,6 @@ def _samples(surface: Surface, n: int, m: int) -> _LineSamples:
     return _LineSamples(n, m, x, y, weights.astype(float), zs, values)
 
 
-def fraction_below(surface: Surface, level: float, n: int = DEFAULT_LINES, m: int | None = None) -> float:
-    """Volume fraction of the cell where F <= level (the exact line integral, see module doc)."""
-    return _below(surface, float(level), n, m or n)[0]
-
-
 @lru_cache(maxsize=64)
 def _below(surface: Surface, level: float, n: int, m: int) -> tuple[float, float]:
     """(fraction of F <= level, its derivative in level); cached: ranges and solves revisit levels."""

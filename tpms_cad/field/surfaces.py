@@ -66,6 +66,10 @@ def lambdified(expression: str, kind: str, generated: bool = True) -> Callable:
     return sp.lambdify(PHASE_SYMBOLS, out, "numpy", cse=True)
 
 
+def _full(part, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """A generated function's output as a float array of the inputs' broadcast shape."""
+    return np.broadcast_to(np.asarray(part, dtype=float), np.broadcast(X, Y, Z).shape)
+
 @dataclass(frozen=True, eq=False)
 class Surface:
     """A periodic level-set function F(X, Y, Z) and its exact derivatives (in phase units)."""
@@ -105,30 +109,24 @@ class Surface:
         return isinstance(other, Surface) and other.expression == self.expression
 
     # --- phase coordinates (X = 2*pi*x/L) -------------------------------------------------
+    # The generated functions return scalars for constant terms; each part is broadcast to the
+    # inputs' shape, so every method returns full float arrays.
     def value(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """F at phases (broadcast arrays)."""
-        out = self._value_fn(X, Y, Z)
-        return np.broadcast_to(np.asarray(out, dtype=float), np.broadcast(X, Y, Z).shape)
+        return _full(self._value_fn(X, Y, Z), X, Y, Z)
 
     def gradient(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """dF/d(X, Y, Z), stacked on the last axis."""
-        shape = np.broadcast(X, Y, Z).shape
-        parts = self._gradient_fn(X, Y, Z)
-        return np.stack([np.broadcast_to(np.asarray(p, dtype=float), shape) for p in parts], axis=-1)
+        return np.stack([_full(p, X, Y, Z) for p in self._gradient_fn(X, Y, Z)], axis=-1)
 
     def gradient_z(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """dF/dZ alone: the volume-fraction line integral along Z needs only this component."""
-        out = self._dz_fn(X, Y, Z)
-        return np.broadcast_to(np.asarray(out, dtype=float), np.broadcast(X, Y, Z).shape)
+        return _full(self._dz_fn(X, Y, Z), X, Y, Z)
 
     def hessian(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """Second derivatives in phase units, shape (..., 3, 3)."""
-        shape = np.broadcast(X, Y, Z).shape
         rows = self._hessian_fn(X, Y, Z)
-        return np.stack(
-            [np.stack([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in row], axis=-1) for row in rows],
-            axis=-2,
-        )
+        return np.stack([np.stack([_full(v, X, Y, Z) for v in row], axis=-1) for row in rows], axis=-2)
 
     # --- world coordinates (mm) ------------------------------------------------------------
     def field(self, points: np.ndarray, cell_size: float = 1.0) -> np.ndarray:

@@ -72,6 +72,21 @@ def check_writable(path: str | os.PathLike, suffixes: tuple[str, ...] | None = N
     return p
 
 
+# Every kind of file tpms-cad writes, and the suffixes it may have: one table for the CLI's
+# checks before any work and for write_outputs.
+SUFFIXES: dict[str, tuple[str, ...]] = {
+    "step": (".step", ".stp"), "stl": (".stl",), "preview": (".png",), "mesh": (".msh", ".inp", ".vtu"),
+    "report": (".json",), "vtu": (".vtu",), "csv": (".csv",),
+}
+
+
+def check_outputs(**paths: str | os.PathLike | None) -> None:
+    """check_writable for each given output, by its kind in SUFFIXES (step=, stl=, preview=, ...)."""
+    for kind, path in paths.items():
+        if path is not None:
+            check_writable(path, SUFFIXES[kind])
+
+
 def require_file(path: str | os.PathLike, what: str = "a STEP file") -> Path:
     """path as a Path if it is a readable file; else a one-line InputError saying what it is."""
     p = Path(path)

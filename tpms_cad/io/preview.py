@@ -45,27 +45,20 @@ def render_png(mesh: trimesh.Trimesh, path: str, title: str = "", size_px: int =
 
 def shape_mesh(shape, deflection: float) -> trimesh.Trimesh:
     """The B-rep's own triangulation (OCC BRepMesh) as one mesh, faces outward, for rendering."""
-    from OCP.BRep import BRep_Tool
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
-    from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED
-    from OCP.TopExp import TopExp_Explorer
-    from OCP.TopLoc import TopLoc_Location
-    from OCP.TopoDS import TopoDS
+    from OCP.TopAbs import TopAbs_REVERSED
+
+    from ..occtools import faces, triangles, triangulation
 
     BRepMesh_IncrementalMesh(shape, deflection, False, 0.5, False)
-    verts, faces, offset = [], [], 0
-    exp = TopExp_Explorer(shape, TopAbs_FACE)
-    while exp.More():
-        face = TopoDS.Face(exp.Current())
-        exp.Next()
-        loc = TopLoc_Location()
-        tri = BRep_Tool.Triangulation_s(face, loc)
-        if tri is None:
+    verts, tris, offset = [], [], 0
+    for face in faces(shape):
+        meshed = triangulation(face)
+        if meshed is None:
             continue
-        trsf = loc.Transformation()
-        verts.append([[p.X(), p.Y(), p.Z()] for p in
-                      (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
-        t = np.array([tri.Triangle(k).Get() for k in range(1, tri.NbTriangles() + 1)]) - 1 + offset
-        faces.append(t[:, ::-1] if face.Orientation() == TopAbs_REVERSED else t)
-        offset += tri.NbNodes()
-    return trimesh.Trimesh(np.concatenate(verts), np.concatenate(faces), process=False)
+        nodes, tri, _ = meshed
+        verts.append(nodes)
+        t = triangles(tri) + offset
+        tris.append(t[:, ::-1] if face.Orientation() == TopAbs_REVERSED else t)
+        offset += len(nodes)
+    return trimesh.Trimesh(np.concatenate(verts), np.concatenate(tris), process=False)

@@ -27,16 +27,16 @@ from OCP.collections import HArray1_TCollection_HAsciiString
 from OCP.IFSelect import IFSelect_ReturnStatus
 from OCP.Interface import Interface_Static
 from OCP.Message import Message, Message_Gravity
-from OCP.StepData import StepData_StepWriter
 from OCP.STEPControl import STEPControl_AsIs, STEPControl_Controller, STEPControl_Writer
+from OCP.StepData import StepData_StepWriter
 from OCP.TCollection import TCollection_HAsciiString
 from OCP.TopAbs import TopAbs_EDGE
 from OCP.TopoDS import TopoDS_Shape
 
 from .. import __version__
 from ..errors import ValidationError
+from ..occtools import max_tolerance
 from .files import atomic_output
-from ..analysis.verify import max_tolerance
 
 FIXED_TIMESTAMP = "2000-01-01T00:00:00"
 # Reals are written to 10 significant digits (OCCT writes 13): a rounding of 5e-11 of the
@@ -56,8 +56,19 @@ def describe_parameters(parameters: dict) -> list[str]:
 
 def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
                 name: str | None = None, write_pcurves: bool = True, reproducible: bool = True) -> int:
-    """Write a shape (TopoDS_Shape or build123d Shape) as STEP (mm); returns the file size in
-    bytes. Written atomically."""
+    """Write a shape (TopoDS_Shape or build123d Shape) as STEP AP214 in mm, atomically.
+
+    Args:
+        parameters: key=value design parameters for the header's FILE_DESCRIPTION (what
+            `tpms-cad check` and `mesh` read back); name: the product name.
+        write_pcurves: write the faces' 2-D curves; reproducible: a fixed time stamp, so the
+            same shape gives the same bytes.
+    Returns:
+        The file size in bytes.
+    Raises:
+        ValidationError: OCCT could not translate the shape. OutputError: the file could not
+        be written whole (nothing is left behind).
+    """
     occ = shape if isinstance(shape, TopoDS_Shape) else shape.wrapped
     for printer in Message.DefaultMessenger_s().Printers():
         printer.SetTraceLevel(Message_Gravity.Message_Fail)

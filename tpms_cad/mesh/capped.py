@@ -26,7 +26,6 @@ DEFAULT_FRAGMENT_FRACTION = 1e-2  # drop pieces smaller than this share of the l
 class MeshResult:
     mesh: trimesh.Trimesh
     dropped_fragments: int = 0
-    dropped_volume: float = 0.0
     notes: list[str] = field(default_factory=list)
 
 
@@ -124,4 +123,4 @@ def _drop_fragments(mesh: trimesh.Trimesh, keep: bool, fraction: float) -> MeshR
         )
     if keep and len(kept) > 1:
         notes.append(f"{len(kept)} separate bodies kept")
-    return MeshResult(result, int(dropped.sum()), float(volumes[dropped].sum()), notes)
+    return MeshResult(result, int(dropped.sum()), notes)

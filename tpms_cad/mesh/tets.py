@@ -21,14 +21,13 @@ import numpy as np
 
 from ..budget import check_memory, surface_triangles, tet_memory
 from ..errors import InputError, ValidationError
-from ..io.files import atomic_path
+from ..io.files import SUFFIXES, atomic_path
 from ..progress import Progress
 from ..quiet import c_stdout_silenced
 
 if TYPE_CHECKING:
     from ..io.deck import Compression
 
-MESH_SUFFIXES = (".msh", ".inp", ".vtu")
 DEFAULT_SIZE_PER_CELL = 0.1  # element size = 0.1 x cell size unless --size
 MIN_SICN = 0.1  # below this the mesh is not written unless forced (the issue's bar for our files)
 CURVATURE_ELEMENTS = 12  # elements per 2*pi of curvature radius (0: size only)
@@ -136,8 +135,8 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
     0.5: 7 tets below 0.1; diamond 0.5 inverted) whose linear mesh passes (SICN >= 0.18)."""
     progress = progress or Progress.quiet()
     out = Path(output)
-    if out.suffix.lower() not in MESH_SUFFIXES:
-        raise InputError(f"mesh output '{out}' must end in {' or '.join(MESH_SUFFIXES)}")
+    if out.suffix.lower() not in SUFFIXES["mesh"]:
+        raise InputError(f"mesh output '{out}' must end in {' or '.join(SUFFIXES['mesh'])}")
     if load is not None and out.suffix.lower() != ".inp":
         raise InputError(f"a compression deck is an Abaqus .inp; '{out}' is not")
     if order not in GMSH_TET:

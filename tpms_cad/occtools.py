@@ -1,0 +1,52 @@
+"""Reading OCC shapes as Python data: faces in explorer order, a meshed face's triangulation as
+arrays, the largest tolerance. The check (analysis.verify), the renders (io.preview) and the STEP
+writer (io.step) all need them."""
+
+from __future__ import annotations
+
+from typing import Iterator
+
+import numpy as np
+from OCP.BRep import BRep_Tool
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE
+from OCP.TopExp import TopExp_Explorer
+from OCP.TopLoc import TopLoc_Location
+from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape
+
+
+def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
+    """Every face of shape, in the explorer's (deterministic) order."""
+    exp = TopExp_Explorer(shape, TopAbs_FACE)
+    while exp.More():
+        yield TopoDS.Face(exp.Current())
+        exp.Next()
+
+
+def triangulation(face: TopoDS_Face):
+    """(nodes as an (n, 3) array in place, the Poly_Triangulation, its placement) of a face
+    meshed by BRepMesh, or None if it has no mesh."""
+    loc = TopLoc_Location()
+    tri = BRep_Tool.Triangulation_s(face, loc)
+    if tri is None:
+        return None
+    trsf = loc.Transformation()
+    nodes = np.array([[p.X(), p.Y(), p.Z()] for p in
+                      (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
+    return nodes, tri, trsf
+
+
+def triangles(tri) -> np.ndarray:
+    """A Poly_Triangulation's triangles as 0-based node indices, (m, 3)."""
+    return np.array([tri.Triangle(k).Get() for k in range(1, tri.NbTriangles() + 1)]) - 1
+
+
+def max_tolerance(shape, kind) -> float:
+    """The largest tolerance of the shape's edges (kind TopAbs_EDGE) or vertices."""
+    exp = TopExp_Explorer(shape, kind)
+    worst = 0.0
+    while exp.More():
+        s = exp.Current()
+        tol = BRep_Tool.Tolerance_s(TopoDS.Edge(s)) if kind == TopAbs_EDGE else BRep_Tool.Tolerance_s(TopoDS.Vertex(s))
+        worst = max(worst, tol)
+        exp.Next()
+    return worst
