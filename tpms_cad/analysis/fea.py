@@ -1,6 +1,6 @@
 """Compression of a lattice between plates by linear-elastic FEA: the chapter's 3.8-3.9.
 
-The body is meshed by gmsh (femesh.tet_mesh, quadratic tetrahedra by default) and solved
+The body is meshed by gmsh (mesh.tets.tet_mesh, quadratic tetrahedra by default) and solved
 with scikit-fem: vector P2 (or P1) Lagrange elements, isotropic linear elasticity, assembled
 by scikit-fem and solved by scipy's sparse LU (up to DIRECT_DOFS unknowns) or by conjugate
 gradients preconditioned with pyamg's smoothed aggregation, given the six rigid-body modes
@@ -103,7 +103,7 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
     A size other than the default refines (or coarsens) the curvature sizing with it
     (curvature_elements), so that a smaller size is a finer mesh everywhere: with the
     curvature count fixed, size 0.08 gave a gyroid cell fewer tets than 0.1 (7715 vs 8487).
-    Quadratic tets that fail the SICN bar curved are straightened (femesh.tet_mesh's straighten;
+    Quadratic tets that fail the SICN bar curved are straightened (mesh.tets.tet_mesh's straighten;
     result.straight_sided) before giving up. force: solve on a mesh below the quality bar, and
     past the memory estimates."""
     from ..mesh.tets import tet_mesh
@@ -128,7 +128,7 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
 
 def curvature_elements(size: float | None, cell_size: float | None) -> int:
     """gmsh's elements per 2 pi of curvature radius for an element size: the mesher's default
-    (femesh.CURVATURE_ELEMENTS) at the default size, scaled by default size / size otherwise
+    (mesh.tets.CURVATURE_ELEMENTS) at the default size, scaled by default size / size otherwise
     (without a cell size there is no default size to scale from)."""
     from ..mesh.tets import CURVATURE_ELEMENTS, DEFAULT_SIZE_PER_CELL
 
