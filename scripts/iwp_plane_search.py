@@ -1,4 +1,4 @@
-"""How the I-WP's candidate cut-plane sets in tpms_cad/brep/cells.py were chosen.
+"""How the I-WP's candidate cut-plane sets in tpms_cad/brep/planes.py were chosen.
 
     python scripts/iwp_plane_search.py          # ~9 min on one core
 

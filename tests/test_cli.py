@@ -126,3 +126,16 @@ def test_brep_bad_input(args, message, tmp_path):
     r = run(*args, "-o", str(out))
     assert r.returncode == 2 and message in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_stl_runs_without_loading_occ(tmp_path):
+    """OCC costs ~2 s of start-up; the STL path (CLI -> api.build_stl -> write_outputs) needs none of it."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "cell.stl"
+    code = ("import sys; from tpms_cad.cli import main; "
+            f"rc = main(['stl', '--type', 'gyroid', '--porosity', '0.7', '--resolution', '12', '-o', {str(out)!r}, '-q']); "
+            "print(rc, sorted({m.split('.')[0] for m in sys.modules} & {'OCP', 'build123d', 'gmsh'}))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.split("\n")[-2] == "0 []" and out.stat().st_size > 84

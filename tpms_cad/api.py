@@ -18,18 +18,17 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
-from OCP.TopoDS import TopoDS_Shape
 
-from .analysis.verify import BrepCheck, check_brep, judge
-from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
-from .brep.cells import build_skeleton
 from .errors import ValidationError
 from .progress import Progress
 from .spec import LatticeSpec, make_spec
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # OCC and the B-rep modules load in build_brep: `tpms-cad stl` never needs them
     import trimesh
     from build123d import Compound, Solid
+    from OCP.TopoDS import TopoDS_Shape
+
+    from .analysis.verify import BrepCheck
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
 # each level curve CURVE_SHARE (by the fits' own estimates); an edge's tolerance covers the
@@ -77,6 +76,8 @@ class BrepResult:
         fraction counts the corner fragments that were dropped (reported on their own), as the
         fit does: at gyroid porosity 0.4 they are 0.0014 of the box, and a cell whose surfaces
         were right failed for having dropped them."""
+        from .analysis.verify import judge
+
         s = self.spec
         whole = replace(self.check, volume=self.check.volume + sum(self.dropped_fragments))
         return judge(whole, s.tolerance, s.box_volume, s.volume_fraction, MAX_FRACTION_ERROR)
@@ -98,7 +99,7 @@ class BrepResult:
             "dropped_fragment_volume_mm3": sum(self.dropped_fragments),
             "boxes_per_cell": self.boxes_per_cell, "max_poles": self.max_poles,
             "fit_attempts": self.fit_attempts, "fit_share": self.fit_share,
-            "seconds": self.stage_seconds, "failures": self.failures(),
+            "seconds": dict(self.stage_seconds), "failures": self.failures(),
         }
 
 
@@ -118,6 +119,10 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     Raises:
         ValidationError: no solid could be built (the message says what may help).
     """
+    from .analysis.verify import check_brep
+    from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
+    from .brep.cells import build_skeleton
+
     progress = progress or Progress.quiet()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -255,7 +260,7 @@ def build_stl(spec: LatticeSpec, resolution: int = 48, optimize: bool = False, k
     from .mesh.optimize import optimize_mesh, triangle_quality
 
     if not 8 <= resolution <= 400:
-        raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {resolution}")
+        raise InputError(f"resolution must be from 8 to 400 samples per cell, got {resolution}", param="resolution")
     progress = progress or Progress.quiet()
     t0 = time.perf_counter()
     result = capped_mesh(spec, resolution, keep_fragments=keep_fragments, progress=progress)
@@ -272,7 +277,7 @@ def build_stl(spec: LatticeSpec, resolution: int = 48, optimize: bool = False, k
 def describe_title(spec: LatticeSpec) -> str:
     """One line naming the structure, for previews."""
     return (f"{spec.network} {spec.surface.name}, porosity {spec.porosity:.2f}, "
-            f"{'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm")
+            f"{spec.cells_label} cells of {spec.cell_size:g} mm")
 
 
 def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | None = None,
@@ -357,7 +362,7 @@ def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], 
         params["FLAGGED"] = "; ".join(failed)
     t0 = time.perf_counter()
     size = export_step(result.occ, path, params,
-                       name=f"tpms {spec.surface.name} {spec.network} {'x'.join(map(str, spec.cells))}")
+                       name=f"tpms {spec.surface.name} {spec.network} {spec.cells_label}")
     out["seconds"]["step_write"] = time.perf_counter() - t0
     out["step_bytes"] = size
     out["output"] = str(path)

@@ -47,6 +47,11 @@ class LatticeSpec:
         return tuple(n * self.cell_size for n in self.cells)  # type: ignore[return-value]
 
     @property
+    def cells_label(self) -> str:
+        """The cell counts as written in messages and names: 2x2x2."""
+        return "x".join(map(str, self.cells))
+
+    @property
     def box_volume(self) -> float:
         return math.prod(self.box_size)
 

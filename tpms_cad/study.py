@@ -36,7 +36,7 @@ class Case:
     cell_size: float
     network: str
     stl: bool
-    fea: bool = False  # also compress it between plates (fea.py): E_eff, E_eff / E_s, von Mises
+    fea: bool = False  # also compress it between plates (analysis/fea.py): E_eff, E_eff / E_s, von Mises
 
     @property
     def stem(self) -> str:

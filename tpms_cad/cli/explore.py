@@ -10,16 +10,15 @@ from pathlib import Path
 from ..errors import InputError
 from ..field.network import Network
 from ..field.surfaces import BUILTIN_SURFACES
-from ..io.files import check_writable, staged_outputs
-from ..progress import Progress
-from .options import spec_from
+from ..io.files import check_outputs, check_writable, staged_outputs
+from .options import progress_for, spec_from
 
 
 # --- report -------------------------------------------------------------------------------
 def cmd_report(args: argparse.Namespace) -> int:
     from ..analysis.morphology import morphology
 
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     spec = spec_from(args)
     progress.step("measuring areas, curvatures, walls and pores")
     m = morphology(spec)
@@ -27,7 +26,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(json.dumps({"parameters": spec.describe(), **m.as_dict()}, indent=2))
         return 0
     um = 1000.0
-    print(f"{spec.network} {spec.surface.name}, level c = {spec.level:.6f}, {'x'.join(map(str, spec.cells))} "
+    print(f"{spec.network} {spec.surface.name}, level c = {spec.level:.6f}, {spec.cells_label} "
           f"cells of {spec.cell_size:g} mm")
     print(f"  porosity            {m.porosity:.4f}   solid volume {m.solid_volume_mm3:.6g} mm^3")
     print(f"  surface area        {m.surface_area_mm2:.6g} mm^2 (level surfaces, no box caps); "
@@ -103,7 +102,7 @@ def cmd_study(args: argparse.Namespace) -> int:
         raise InputError(f"{len(names)} types x {len(porosities)} porosities is {len(names) * len(porosities)} "
                          f"cases; a study takes at most {MAX_STUDY_CASES}")
     cases = [Case(t, p, args.cells, args.cell_size, args.network, args.stl, args.fea) for t in names for p in porosities]
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     command = "tpms-cad " + " ".join(shlex.quote(a) for a in args.argv)
     if args.scheduler:
         from importlib.util import find_spec
@@ -127,11 +126,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from ..field.surfaces import get_surface
     from ..io.files import atomic_output
 
-    for out, suffix in ((args.csv, ".csv"), (args.plot, ".png")):
-        if out:
-            check_writable(out, (suffix,))
+    check_outputs(csv=args.csv, preview=args.plot)
     surfaces = [get_surface(t) for t in (args.type or ["iwp", "diamond", "primitive", "gyroid"])]
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     cals = []
     with progress.bar("calibrating", total=len(surfaces)) as bar:
         for s in surfaces:

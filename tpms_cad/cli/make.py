@@ -9,8 +9,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..io.files import check_outputs
-from ..progress import Progress
-from .options import spec_from
+from .options import progress_for, spec_from
 
 
 # --- stl ------------------------------------------------------------------------------------
@@ -21,9 +20,9 @@ def cmd_stl(args: argparse.Namespace) -> int:
     check_outputs(stl=args.output, preview=args.preview)
     if not 8 <= args.resolution <= 400:
         raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {args.resolution}")
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     spec = spec_from(args)
-    check_memory(stl_memory(spec, args.resolution), f"an STL of {'x'.join(map(str, spec.cells))} cells at "
+    check_memory(stl_memory(spec, args.resolution), f"an STL of {spec.cells_label} cells at "
                  f"resolution {args.resolution}", args.force)
     result = build_stl(spec, args.resolution, optimize=args.optimize, keep_fragments=args.keep_fragments,
                        progress=progress)
@@ -56,11 +55,11 @@ def cmd_brep(args: argparse.Namespace) -> int:
     from ..budget import brep_memory, check_memory
 
     check_outputs(step=args.output, report=args.report, mesh=args.mesh, preview=args.preview)
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     spec = spec_from(args, default_cells=2 if args.command == "lattice" else 1)
     if args.command == "unitcell" and spec.cells != (1, 1, 1):
         raise InputError("unitcell builds one cell; use 'tpms-cad lattice --cells N' for more")
-    check_memory(brep_memory(spec), f"a B-rep of {'x'.join(map(str, spec.cells))} cells", args.force)
+    check_memory(brep_memory(spec), f"a B-rep of {spec.cells_label} cells", args.force)
     result = build_brep(spec, keep_fragments=args.keep_fragments, progress=progress)
     report = write_outputs(result, step=args.output, preview=args.preview, mesh=args.mesh, report=args.report,
                            force=args.force, progress=progress)
@@ -71,7 +70,7 @@ def cmd_brep(args: argparse.Namespace) -> int:
     kinds = ", ".join(f"{v} {k}" for k, v in report["faces_by_kind"].items())
     print(f"wrote {args.output}: {report['solids']} solid(s), {report['faces']} faces ({kinds}), "
           f"{report['step_bytes'] / 1e6:.2f} MB")
-    print(f"  {spec.network} {spec.surface.name}, {'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm, "
+    print(f"  {spec.network} {spec.surface.name}, {spec.cells_label} cells of {spec.cell_size:g} mm, "
           f"level c = {spec.level:.6f}")
     print(f"  valid: {report['valid']}, free edges: {report['free_edges']}, volume fraction "
           f"{report['volume_fraction']:.5f} (target {spec.volume_fraction:.5f})")
@@ -94,7 +93,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
     if not 0 < args.max_fraction_error < 1:
         raise InputError(f"--max-fraction-error must be between 0 and 1, got {args.max_fraction_error:g}")
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     spec = spec_for_file(args.file, type=args.type, equation=args.equation, network=args.network,
                          porosity=args.porosity, level=args.level, cell_size=args.cell_size,
                          cells=tuple(args.cells) if args.cells else None, tolerance=args.tolerance)
@@ -108,7 +107,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         kinds = ", ".join(f"{v} {k}" for k, v in c.faces_by_kind.items())
         print(f"{args.file}: {'PASSED' if rep['passed'] else 'FAILED'}")
         print(f"  expected: {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity "
-              f"{spec.porosity:.4f}, {'x'.join(map(str, spec.cells))} cells of {spec.cell_size:g} mm")
+              f"{spec.porosity:.4f}, {spec.cells_label} cells of {spec.cell_size:g} mm")
         print(f"  valid: {c.valid}, solids: {c.solids}, shells: {c.shells}, free edges: {c.free_edges}")
         print(f"  faces: {c.faces} ({kinds}); smallest face {c.smallest_face_area:.3g} mm^2")
         print(f"  volume {c.volume:.6g} mm^3: volume fraction {result.volume_fraction:.5f} "
@@ -158,7 +157,7 @@ def cmd_mesh(args: argparse.Namespace) -> int:
         except (ValueError, InputError):
             raise InputError(f"the header of '{args.file}' has a bad cell_size={header['cell_size']!r}; "
                              "give --cell-size or --size") from None
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     load = None
     if args.deck:
         from ..analysis.fea import _check_strain, material

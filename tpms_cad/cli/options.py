@@ -41,6 +41,13 @@ def add_spec_arguments(p: argparse.ArgumentParser) -> None:
                    help="cells per axis: N or NX NY NZ (default 1)")
 
 
+def progress_for(args: argparse.Namespace):
+    """A progress display unless --quiet (and none when stderr is not a terminal)."""
+    from ..progress import Progress
+
+    return Progress(False if args.quiet else None)
+
+
 def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", "-q", action="store_true", help="no progress output")
 

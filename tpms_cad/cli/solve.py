@@ -9,8 +9,7 @@ from pathlib import Path
 
 from ..errors import InputError, ValidationError
 from ..io.files import check_outputs
-from ..progress import Progress
-from .options import spec_from
+from .options import progress_for, spec_from
 
 
 # --- fea ----------------------------------------------------------------------------------
@@ -22,7 +21,7 @@ def cmd_fea(args: argparse.Namespace) -> int:
     E, nu = material(args.material, args.youngs, args.poisson)
     if args.vtu:
         check_outputs(vtu=args.vtu)
-    progress = Progress(False if args.quiet else None)
+    progress = progress_for(args)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="tpms-cad-fea-") as tmp:
         if args.file:

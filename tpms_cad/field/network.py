@@ -27,7 +27,7 @@ class Network(StrEnum):
         try:
             return cls(str(value).lower())
         except ValueError:
-            raise InputError(f"unknown network {str(value)!r}; valid: {', '.join(n.value for n in cls)}",
+            raise InputError(f"unknown network {str(value).lower()!r}; valid: {', '.join(n.value for n in cls)}",
                              param="network") from None
 
     def levels(self, c: float) -> list[float]:

@@ -23,14 +23,15 @@ def project_onto_levels(surface: Surface, cell_size: float, points: np.ndarray, 
 
     levels: one level or one per point. keep: (N, 3) mask of the coordinates each point may move
     along (a point on a plane stays in it). max_step clips each coordinate's step (mm), so a point
-    far from the surface cannot jump to another sheet.
+    far from the surface cannot jump to another sheet. A point whose (kept) gradient is below
+    1e-150 does not move (the level curves' copy used to divide by max(|g|^2, 1e-300) there).
     """
     p = np.array(points, dtype=float)
     for _ in range(iterations):
         f = surface.field(p, cell_size) - levels
         g = surface.field_gradient(p, cell_size)
         if keep is not None:
-            g = g * keep
+            g = np.where(keep, g, 0.0)
         g2 = np.einsum("ij,ij->i", g, g)
         step = np.divide(f, g2, out=np.zeros_like(f), where=g2 > 1e-300)[:, None] * g
         if max_step is not None:
@@ -46,7 +47,9 @@ def newton_in_brackets(value_and_slope: Callable[[np.ndarray, np.ndarray], tuple
 
     value_and_slope(t, index) gives g and dg/dt at the points `index` (of the brackets) placed
     at t. A root leaves the iteration once its step is at most `stop` (None: every root takes
-    every iteration). Returns the roots and the slope at each one's last iterate.
+    every iteration). Returns the roots and the slope at each one's last iterate. Unlike
+    field.roots.bracketed_roots (Newton safeguarded by bisection, for brackets that may hold a
+    steep or flat stretch), this takes plain Newton steps from a close start.
     """
     t = np.array(start, dtype=float)
     slope = np.zeros_like(t)

@@ -128,7 +128,7 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
     curvature radius), which keeps thin, curved sheets' volume. Raises ValidationError, writing nothing, if an element is inverted or the worst
     SICN is below min_sicn, unless force; an InputError before meshing if the estimated
     memory exceeds what is available, unless memory_force. An .inp gets a *HEADING with the STEP
-    header's design parameters (no paths) and, given a load, the compression test of deck.py.
+    header's design parameters (no paths) and, given a load, the compression test of io/deck.py.
     straighten (order 2): if the curved quadratic tets fail the SICN bar, put every mid-edge node
     on its straight edge instead (the linear mesh's quality, a polyhedral boundary), noted in the
     result, rather than refuse: gmsh's curving flattens a few tets on thin sheets (2x2x2 gyroid
