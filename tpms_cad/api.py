@@ -255,12 +255,10 @@ def build_stl(spec: LatticeSpec, resolution: int = 48, optimize: bool = False, k
     Raises:
         InputError: resolution out of range.
     """
-    from .errors import InputError
-    from .mesh.capped import capped_mesh
+    from .mesh.capped import capped_mesh, check_resolution
     from .mesh.optimize import optimize_mesh, triangle_quality
 
-    if not 8 <= resolution <= 400:
-        raise InputError(f"resolution must be from 8 to 400 samples per cell, got {resolution}", param="resolution")
+    check_resolution(resolution)
     progress = progress or Progress.quiet()
     t0 = time.perf_counter()
     result = capped_mesh(spec, resolution, keep_fragments=keep_fragments, progress=progress)

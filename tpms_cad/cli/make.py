@@ -16,10 +16,10 @@ from .options import progress_for, spec_from
 def cmd_stl(args: argparse.Namespace) -> int:
     from ..api import build_stl, write_outputs
     from ..budget import check_memory, stl_memory
+    from ..mesh.capped import check_resolution
 
     check_outputs(stl=args.output, preview=args.preview)
-    if not 8 <= args.resolution <= 400:
-        raise InputError(f"--resolution must be from 8 to 400 samples per cell, got {args.resolution}")
+    check_resolution(args.resolution)  # before the memory estimate, which samples at it
     progress = progress_for(args)
     spec = spec_from(args)
     check_memory(stl_memory(spec, args.resolution), f"an STL of {spec.cells_label} cells at "

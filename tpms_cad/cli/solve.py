@@ -40,8 +40,9 @@ def cmd_fea(args: argparse.Namespace) -> int:
                 args.cell_size = 1.0
             spec = spec_from(args)
             result = build_brep(spec, progress=progress)
-            if result.failures():
-                raise ValidationError(f"the B-rep failed its checks ({'; '.join(result.failures())})")
+            failed = result.failures()
+            if failed:
+                raise ValidationError(f"the B-rep failed its checks ({'; '.join(failed)})")
             step = str(Path(tmp) / "body.step")
             export_step(result.occ, step, spec.describe())
             cell_size, design = spec.cell_size, spec.describe()

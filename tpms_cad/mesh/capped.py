@@ -14,11 +14,21 @@ import numpy as np
 import trimesh
 from skimage.measure import marching_cubes
 
+from ..errors import InputError
 from ..field.numerics import project_onto_levels
 from ..progress import Progress
 from ..spec import LatticeSpec
 
 DEFAULT_RESOLUTION = 48  # samples per cell edge
+RESOLUTION_RANGE = (8, 400)  # below 8 a sheet falls between samples; above 400 a cell is 64 M samples
+
+
+def check_resolution(resolution: int) -> int:
+    """The resolution, or an InputError naming the valid range (before any sampling or estimate)."""
+    lo, hi = RESOLUTION_RANGE
+    if not lo <= resolution <= hi:
+        raise InputError(f"resolution must be from {lo} to {hi} samples per cell, got {resolution}", param="resolution")
+    return resolution
 DEFAULT_FRAGMENT_FRACTION = 1e-2  # drop pieces smaller than this share of the largest
 
 
