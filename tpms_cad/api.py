@@ -119,11 +119,17 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     Raises:
         ValidationError: no solid could be built (the message says what may help).
     """
+    from .brep.pool import one_blas_thread
+
+    with one_blas_thread():
+        return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet())
+
+
+def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress) -> BrepResult:
     from .analysis.verify import check_brep
     from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
     from .brep.cells import build_skeleton
 
-    progress = progress or Progress.quiet()
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
@@ -300,7 +306,6 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
     """
     from .errors import InputError
     from .io.files import atomic_output, check_outputs, staged_outputs, staged_path
-    from .io.preview import render_png
 
     progress = progress or Progress.quiet()
     check_outputs(step=step, stl=stl, preview=preview, mesh=mesh, report=report)
@@ -329,8 +334,9 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
             out["output"] = str(stl)
         if preview is not None:
             progress.step(f"rendering {preview}")
+            from .io.preview import render_png, shape_mesh  # here: trimesh costs a STEP-only command 0.3 s
+
             if is_brep:
-                from .io.preview import shape_mesh
 
                 render_png(shape_mesh(result.occ, 0.01 * spec.cell_size * max(spec.cells)), str(preview),
                            title=title, size_px=preview_px)

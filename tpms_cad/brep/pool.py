@@ -14,6 +14,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+from contextlib import contextmanager
 from typing import Callable, Iterator, TypeVar
 
 R = TypeVar("R")
@@ -37,6 +38,19 @@ def worker_count(items: int) -> int:
     if "fork" not in multiprocessing.get_all_start_methods() or multiprocessing.current_process().daemon:
         return 1
     return max(1, min(cores, items // MIN_ITEMS_PER_WORKER))
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """BLAS on one thread while a B-rep is built (forked workers inherit it).
+
+    A cell's fits are thousands of least-squares solves on matrices of a few dozen rows;
+    OpenBLAS waking its threads for each costs more than it computes. Measured on 2 cores,
+    the I-WP cell's fits: 2.4 s -> 1.8 s in one process, 3.0 s -> 1.3 s on two workers."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 def _worker_signals() -> None:

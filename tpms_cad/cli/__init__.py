@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 from ..errors import InputError, ValidationError
 from .parser import build_parser
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "main", "run"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -75,6 +75,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def run() -> None:
+    """The tpms-cad console script: main(), then exit without tearing down the interpreter.
+
+    Unloading OCCT's extension modules at interpreter exit takes 0.6-0.9 s, a fifth of a unit
+    cell's command. Every output is written and closed by then, so once the exit handlers have
+    run and the streams are flushed, the process leaves with os._exit. Where another thread is
+    still working (none of ours is) the normal exit waits for it instead."""
+    import atexit
+    import threading
+
+    code = main()
+    if any(t is not threading.main_thread() and t.is_alive() and not t.daemon for t in threading.enumerate()):
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BrokenPipeError:
+            code = code or 141
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(code)
 
 
 def _silence_stdout() -> None:

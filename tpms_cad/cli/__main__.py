@@ -1,7 +1,5 @@
 """`python -m tpms_cad.cli`: the same as the tpms-cad command."""
 
-import sys
+from . import run
 
-from . import main
-
-sys.exit(main())
+run()
