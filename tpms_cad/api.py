@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import ValidationError
+from .errors import InputError, ValidationError
 from .progress import Progress
 from .spec import LatticeSpec, make_spec
 
@@ -41,6 +41,7 @@ CURVE_SHARE = 0.2
 DEVIATION_SHARE = 0.5  # what the independent check may find, as a share of the tolerance
 FIT_FRACTION_ERROR = 5e-4
 MAX_FRACTION_ERROR = 1e-3  # the product's gate on |VF - target| (dropped fragments included)
+MAX_FUSE_VOLUME_ERROR = 1e-5  # |V(lattice + plates) / (V(lattice) + V(plates)) - 1| after the fuse
 
 
 @dataclass
@@ -56,6 +57,7 @@ class BrepResult:
     max_poles: int = 0  # the most poles any chart surface needed
     fit_attempts: int = 1  # fits of the cell (more when the check cut the shares; times add up)
     fit_share: float = 1.0  # the share multiplier the result was fitted with
+    fuse_volume_error: float | None = None  # with plates: V(fused) / (V(lattice) + V(plates)) - 1
 
     @property
     def shape(self) -> Solid | Compound:
@@ -69,7 +71,8 @@ class BrepResult:
 
     @property
     def volume_fraction(self) -> float:
-        return self.check.volume / self.spec.box_volume
+        """Of the lattice: the plates' volume is taken off first."""
+        return (self.check.volume - self.spec.plates_volume) / self.spec.box_volume
 
     def failures(self) -> list[str]:
         """What failed the product's own checks (empty when the body is good). The volume
@@ -80,7 +83,12 @@ class BrepResult:
 
         s = self.spec
         whole = replace(self.check, volume=self.check.volume + sum(self.dropped_fragments))
-        return judge(whole, s.tolerance, s.box_volume, s.volume_fraction, MAX_FRACTION_ERROR)
+        failed = judge(whole, s.tolerance, s.box_volume, s.volume_fraction, MAX_FRACTION_ERROR,
+                       extra_volume=s.plates_volume)
+        if self.fuse_volume_error is not None and abs(self.fuse_volume_error) > MAX_FUSE_VOLUME_ERROR:
+            failed.append(f"fusing the plates changed the volume by {self.fuse_volume_error:+.2e} "
+                          f"(allowed ±{MAX_FUSE_VOLUME_ERROR:g})")
+        return failed
 
     def report(self) -> dict:
         c = self.check
@@ -99,6 +107,7 @@ class BrepResult:
             "dropped_fragment_volume_mm3": sum(self.dropped_fragments),
             "boxes_per_cell": self.boxes_per_cell, "max_poles": self.max_poles,
             "fit_attempts": self.fit_attempts, "fit_share": self.fit_share,
+            **({} if self.fuse_volume_error is None else {"fuse_volume_error": self.fuse_volume_error}),
             "seconds": dict(self.stage_seconds), "failures": self.failures(),
         }
 
@@ -121,14 +130,19 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
     """
     from .brep.pool import one_blas_thread
 
+    if spec.plates and keep_fragments:
+        raise InputError("plates and keep_fragments do not go together: the plates fuse the lattice "
+                         "into one solid, and kept corner fragments would be extra solids",
+                         param="keep_fragments")
     with one_blas_thread():
         return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet())
 
 
 def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress) -> BrepResult:
-    from .analysis.verify import check_brep
+    from .analysis.verify import check_brep, volume
     from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
     from .brep.cells import build_skeleton
+    from .brep.plates import add_plates
 
     times: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -146,20 +160,30 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
             raise ValidationError("no solid was built")
         shape = asm.solids[0] if len(asm.solids) == 1 else as_compound(asm.solids)
         times["assemble"] = times.get("assemble", 0.0) + time.perf_counter() - t1
+        fuse_error = None
+        if spec.plates:
+            t1 = time.perf_counter()
+            progress.step("fusing the plates")
+            lattice_volume = volume(shape)
+            shape = add_plates(shape, spec.box_size, spec.plates)
+            times["plates"] = times.get("plates", 0.0) + time.perf_counter() - t1
         t2 = time.perf_counter()
         progress.step("checking validity and deviation")
-        check = check_brep(shape,
-                           spec.surface, spec.cell_size, sk.levels, box=((0.0, 0.0, 0.0), spec.box_size),
+        # the deviation is measured on the template cell's faces (and a few copies), which the
+        # plates' fuse leaves as they are; validity, free edges and volume on the whole body
+        check = check_brep(shape, spec.surface, spec.cell_size, sk.levels, caps=spec.cap_planes,
                            sample=sample_faces(asm, spec.cells))
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
-        fit_error = (check.volume + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
+        if spec.plates:
+            fuse_error = check.volume / (lattice_volume + spec.plates_volume) - 1.0
+        fit_error = (check.volume - spec.plates_volume + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
         over = (check.deviation_max or 0.0) / (DEVIATION_SHARE * spec.tolerance)
         if (abs(fit_error) <= FIT_FRACTION_ERROR and over <= 1.0) or attempt == 3:
             break
         # both fall about as the fit error does
         share *= max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fit_error), 1e-300), 0.8 / max(over, 1e-300)))
     poles = max((int(np.prod(cs.poles)) for cs in fit.surfaces), default=0)
-    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share)
+    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share, fuse_error)
     times["total"] = time.perf_counter() - t0
     return result
 
@@ -194,17 +218,19 @@ def unit_cell(type: str | None = "gyroid", *, porosity: float | None = None, lev
 def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 2, porosity: float | None = None,
             level: float | None = None, network: str = "sheet", cell_size: float = 1.0,
             tolerance: float | None = None, equation: str | None = None, keep_fragments: bool = False,
-            force: bool = False) -> Solid | Compound:
+            force: bool = False, plates: float = 0.0) -> Solid | Compound:
     """An N x N x N (or NX x NY x NZ) lattice; the cell's fitted geometry is reused by translation.
 
-    Args: cells, then as unit_cell.
+    Args: cells, then as unit_cell; plates: thickness in mm of solid plates fused on the bottom
+        (z < 0) and top (z > NZ L) faces, the chapter's compression set-up (0: none).
     Returns:
         build123d Solid (a Compound when fragments are kept).
     Raises:
         InputError: bad input. ValidationError: the body failed its checks and force is False.
     """
     return _build(type, cells, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                  tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force)
+                  tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force,
+                  plates=plates)
 
 
 @dataclass
@@ -265,6 +291,9 @@ def build_stl(spec: LatticeSpec, resolution: int = 48, optimize: bool = False, k
     from .mesh.optimize import optimize_mesh, triangle_quality
 
     check_resolution(resolution)
+    if spec.plates:
+        raise InputError("plates are fused onto the B-rep (build_brep, STEP output); an STL has none",
+                         param="plates")
     progress = progress or Progress.quiet()
     t0 = time.perf_counter()
     result = capped_mesh(spec, resolution, keep_fragments=keep_fragments, progress=progress)
@@ -304,7 +333,6 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
         ValidationError: the result failed its checks and force is False; nothing is written.
         InputError: an output that does not fit the result (stl= for a B-rep, step= for a mesh).
     """
-    from .errors import InputError
     from .io.files import atomic_output, check_outputs, staged_outputs, staged_path
 
     progress = progress or Progress.quiet()

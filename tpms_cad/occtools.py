@@ -1,5 +1,5 @@
-"""Reading OCC shapes as Python data: faces in explorer order, a meshed face's triangulation as
-arrays, the largest tolerance. The check (analysis.verify), the renders (io.preview) and the STEP
+"""Reading OCC shapes as Python data: faces and solids in explorer order, a meshed face's
+triangulation as arrays, the largest tolerance. The check (analysis.verify), the renders (io.preview) and the STEP
 writer (io.step) all need them."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from typing import Iterator
 
 import numpy as np
 from OCP.BRep import BRep_Tool
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SOLID
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopLoc import TopLoc_Location
-from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape
+from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Solid
 
 
 def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
@@ -20,6 +20,16 @@ def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
     while exp.More():
         yield TopoDS.Face(exp.Current())
         exp.Next()
+
+
+def solids(shape: TopoDS_Shape) -> list[TopoDS_Solid]:
+    """Every solid of shape, in the explorer's order (a boolean's result is a compound)."""
+    out = []
+    exp = TopExp_Explorer(shape, TopAbs_SOLID)
+    while exp.More():
+        out.append(TopoDS.Solid(exp.Current()))
+        exp.Next()
+    return out
 
 
 def triangulation(face: TopoDS_Face):

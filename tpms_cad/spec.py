@@ -24,6 +24,9 @@ MIN_CELL_SIZE = 1e-3  # mm: its default tolerance (1e-3 L) is then 10x OCC's pre
 MAX_CELL_SIZE = 1e4  # mm
 MIN_TOLERANCE = 1e-6  # mm
 TOLERANCE_RANGE = (1e-5, 0.05)  # x cell size: finer fits need more poles than a fit may have
+MAX_PLATES = 100.0  # x cell size: compression plates thicker than this are a different model
+
+Planes = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]  # plane positions per axis
 
 
 @dataclass(frozen=True)
@@ -37,6 +40,7 @@ class LatticeSpec:
     cell_size: float
     cells: tuple[int, int, int]
     tolerance: float
+    plates: float = 0.0  # mm: solid plates this thick on the bottom (z < 0) and top (z > H); 0 none
 
     @property
     def porosity(self) -> float:
@@ -53,7 +57,27 @@ class LatticeSpec:
 
     @property
     def box_volume(self) -> float:
+        """The lattice's box (plates not included): what the volume fraction is of."""
         return math.prod(self.box_size)
+
+    @property
+    def plates_volume(self) -> float:
+        x, y, _ = self.box_size
+        return 2.0 * x * y * self.plates
+
+    @property
+    def body_box(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """The solid's bounding box: the lattice box, grown in z by the plates."""
+        x, y, h = self.box_size
+        return (0.0, 0.0, -self.plates), (x, y, h + self.plates)
+
+    @property
+    def cap_planes(self) -> Planes:
+        """The planes whose planar faces are caps or plate faces, not level surfaces: the box
+        faces, and with plates the plates' outer faces too."""
+        x, y, h = self.box_size
+        z = (0.0, h) if not self.plates else (-self.plates, 0.0, h, h + self.plates)
+        return (0.0, x), (0.0, y), z
 
     def describe(self) -> dict:
         """The design parameters, as recorded in reports and file headers."""
@@ -62,6 +86,8 @@ class LatticeSpec:
         d["equation"] = self.surface.expression
         d["porosity"] = self.porosity
         d["cells"] = list(self.cells)
+        if not self.plates:
+            del d["plates"]  # files and reports of plain lattices read as they did
         return d
 
 
@@ -137,6 +163,7 @@ def make_spec(
     cell_size: float = 1.0,
     cells: int | tuple[int, ...] = 1,
     tolerance: float | None = None,
+    plates: float = 0.0,
 ) -> LatticeSpec:
     """Check every input and solve the level constant for the porosity (or the reverse).
 
@@ -148,6 +175,8 @@ def make_spec(
         porosity / level: exactly one; the other is solved (valid ranges depend on type and network).
         cell_size: cell edge in mm; cells: N or (NX, NY, NZ); tolerance: allowed deviation in mm
             (default 1e-3 x cell size).
+        plates: thickness in mm of solid plates on the bottom and top faces (the chapter's
+            compression set-up), fused to the lattice; 0 for none.
     Returns:
         LatticeSpec, the one validated description every builder takes.
     Raises:
@@ -168,6 +197,7 @@ def make_spec(
         raise InputError(
             f"tolerance must be from {t_lo:g} to {t_hi:g} mm ({TOLERANCE_RANGE[0]:g} to {TOLERANCE_RANGE[1]:g} "
             f"x cell size, at least {MIN_TOLERANCE:g} mm), got {tolerance:g}", param="tolerance")
+    plates = check_plates(plates, tolerance, cell_size)
     if (porosity is None) == (level is None):
         raise InputError("give exactly one of porosity and level", param="porosity")
     what = f"{network} {surface.name}"
@@ -187,4 +217,15 @@ def make_spec(
                 f"{lo:.4f} < porosity < {hi:.4f}", param="porosity")
         vf = 1.0 - p
         c = solve_level(surface, vf, network, (rng.low, rng.high))
-    return LatticeSpec(surface, network, float(c), float(vf), cell_size, cell_tuple, float(tolerance))
+    return LatticeSpec(surface, network, float(c), float(vf), cell_size, cell_tuple, float(tolerance), plates)
+
+
+def check_plates(value: float, tolerance: float, cell_size: float) -> float:
+    """Plate thickness in mm: 0 (none), or from 10 x the tolerance (thinner is below what the
+    fits resolve) to MAX_PLATES x the cell size."""
+    v = _finite_number("plates", value)
+    lo, hi = 10.0 * tolerance, MAX_PLATES * cell_size
+    if v != 0.0 and not lo <= v <= hi:
+        raise InputError(f"plates must be 0 (none) or from {lo:g} to {hi:g} mm (10 x tolerance to "
+                         f"{MAX_PLATES:g} x cell size), got {v:g}", param="plates")
+    return v

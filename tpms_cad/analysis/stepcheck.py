@@ -34,7 +34,8 @@ class StepCheck:
 
     @property
     def volume_fraction(self) -> float:
-        return self.check.volume / self.spec.box_volume
+        """Of the lattice: the plates' volume is taken off first."""
+        return (self.check.volume - self.spec.plates_volume) / self.spec.box_volume
 
     def report(self) -> dict:
         c, s = self.check, self.spec
@@ -100,6 +101,7 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
         "level": _header_number(path, h, "level"),
         "cell_size": _header_number(path, h, "cell_size") if "cell_size" in h else 1.0, "cells": cells,
         "tolerance": _header_number(path, h, "tolerance") if "tolerance" in h else None,
+        "plates": _header_number(path, h, "plates") if "plates" in h else 0.0,
     }
 
 
@@ -128,14 +130,17 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
 
 
 def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:
-    """Why the file's box is not the spec's [0, N L]^3 box (a wrong cell size, count or offset)."""
+    """Why the file's box is not the spec's [0, N L]^3 box, grown in z by its plates (a wrong
+    cell size, count, offset or plate thickness)."""
     tol = max(spec.tolerance, 1e-6 * spec.cell_size)
-    want = spec.box_size
+    want = spec.body_box
     for axis, name in enumerate("xyz"):
         lo, hi = box[0][axis], box[1][axis]
-        if abs(lo) > tol or abs(hi - want[axis]) > tol:
-            return (f"bounding box {name} {lo:.6g}..{hi:.6g} mm is not the lattice box 0..{want[axis]:.6g} mm "
-                    "(check --cell-size and --cells)")
+        if abs(lo - want[0][axis]) > tol or abs(hi - want[1][axis]) > tol:
+            what = "lattice box" if not spec.plates else "lattice box with its plates"
+            return (f"bounding box {name} {lo:.6g}..{hi:.6g} mm is not the {what} "
+                    f"{want[0][axis]:.6g}..{want[1][axis]:.6g} mm (check --cell-size and --cells"
+                    f"{' and --plates' if spec.plates or axis == 2 else ''})")
     return None
 
 
@@ -155,10 +160,10 @@ def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: f
     """
     shape = read_step(path)
     levels = spec.network.levels(spec.level)
-    lattice_box: Box = ((0.0, 0.0, 0.0), spec.box_size)
-    check = check_brep(shape, spec.surface, spec.cell_size, levels, box=lattice_box)
+    check = check_brep(shape, spec.surface, spec.cell_size, levels, caps=spec.cap_planes)
     box = bounding_box(shape, 0.02 * spec.cell_size)
-    failures = judge(check, spec.tolerance, spec.box_volume, spec.volume_fraction, max_fraction_error)
+    failures = judge(check, spec.tolerance, spec.box_volume, spec.volume_fraction, max_fraction_error,
+                     extra_volume=spec.plates_volume)
     mismatch = box_mismatch(box, spec)
     if mismatch:
         failures.append(mismatch)

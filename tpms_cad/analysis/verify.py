@@ -23,6 +23,7 @@ from OCP.TopExp import TopExp, TopExp_Explorer
 
 from ..field.surfaces import Surface
 from ..occtools import faces, max_tolerance, triangles, triangulation
+from ..spec import Planes
 
 
 @dataclass
@@ -93,34 +94,34 @@ def face_area(face) -> float:
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 
 
-def is_cap(face, box: Box | None, tol: float) -> bool:
-    """A planar face lying in one of the box's six planes (without a box: any planar face).
+def is_cap(face, caps: Planes | None, tol: float) -> bool:
+    """A planar face lying in one of the cap planes (without them: any planar face).
 
-    Judged on the plane itself (normal along an axis, origin within tol of a box plane), not
+    Judged on the plane itself (normal along an axis, origin within tol of a cap plane), not
     on the face's bounding box: OCC pads that by an absolute 1e-7 mm, so a flatness test on
     it wrongly failed the caps of cells below ~0.15 mm."""
     adaptor = BRepAdaptor_Surface(face)
     if adaptor.GetType() != GeomAbs_Plane:
         return False
-    if box is None:
+    if caps is None:
         return True
     plane = adaptor.Plane()
     n, o = plane.Axis().Direction(), plane.Location()
     normal, origin = (n.X(), n.Y(), n.Z()), (o.X(), o.Y(), o.Z())
     for axis in range(3):
         if abs(abs(normal[axis]) - 1.0) <= 1e-9:
-            return min(abs(origin[axis] - box[0][axis]), abs(origin[axis] - box[1][axis])) <= 2 * tol
+            return min(abs(origin[axis] - c) for c in caps[axis]) <= 2 * tol
     return False
 
 
-def face_sample_points(shape, deflection: float, box: Box | None = None,
+def face_sample_points(shape, deflection: float, caps: Planes | None = None,
                        tol: float = 1e-6) -> list[np.ndarray]:
     """Points inside each non-cap face: its triangulation nodes and the surface points at the
     (u, v) centroids of its triangles, so a flat facet is measured away from its corners too."""
     BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
     out = []
     for face in faces(shape):
-        if is_cap(face, box, tol):
+        if is_cap(face, caps, tol):
             continue
         meshed = triangulation(face)
         if meshed is None:
@@ -169,11 +170,12 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
 
 
 def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
-               levels: list[float] | None = None, box: Box | None = None, sample=None) -> BrepCheck:
+               levels: list[float] | None = None, caps: Planes | None = None, sample=None) -> BrepCheck:
     """Validity, topology counts, volume, slivers, tolerances and (given F) the deviation.
 
-    The deviation is measured on every face that is not a cap on the box (given box; without
-    one, on every non-planar face), so faceted files from other tools are measured too.
+    The deviation is measured on every face that is not a planar face in one of the cap
+    planes (the box faces, and plate faces: LatticeSpec.cap_planes; without caps, on every
+    non-planar face), so faceted files from other tools are measured too.
     sample: a shape holding the faces to measure deviation and face areas on (a lattice's
     template cell and a few copies); validity, counts, volume and tolerances are always
     taken on the whole shape."""
@@ -196,7 +198,7 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
         max_vertex_tolerance=max_tolerance(shape, TopAbs_VERTEX),
     )
     if surface is not None and levels:
-        clouds = face_sample_points(measured, 0.02 * cell_size, box, tol=1e-6 * cell_size)
+        clouds = face_sample_points(measured, 0.02 * cell_size, caps, tol=1e-6 * cell_size)
         if clouds:
             pts = np.concatenate(clouds)
             d = level_set_distance(surface, cell_size, levels, pts)
@@ -219,8 +221,9 @@ def bounding_box(shape, deflection: float) -> Box:
 
 
 def judge(check: BrepCheck, tolerance: float, box_volume: float, volume_fraction: float,
-          max_fraction_error: float = 0.002) -> list[str]:
-    """What failed (empty when the body is good): the product's own acceptance rules."""
+          max_fraction_error: float = 0.002, extra_volume: float = 0.0) -> list[str]:
+    """What failed (empty when the body is good): the product's own acceptance rules.
+    extra_volume: solid that is not lattice (plates), left out of the volume fraction."""
     out = []
     if not check.valid:
         out.append("BRepCheck invalid")
@@ -230,7 +233,7 @@ def judge(check: BrepCheck, tolerance: float, box_volume: float, volume_fraction
         out.append(f"{check.free_edges} free edges")
     if check.volume <= 0:
         out.append("non-positive volume")
-    vf = check.volume / box_volume
+    vf = (check.volume - extra_volume) / box_volume
     if abs(vf - volume_fraction) > max_fraction_error:
         out.append(f"volume fraction {vf:.4f} vs target {volume_fraction:.4f} "
                    f"(allowed ±{max_fraction_error:g})")

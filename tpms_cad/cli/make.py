@@ -74,6 +74,9 @@ def cmd_brep(args: argparse.Namespace) -> int:
           f"level c = {spec.level:.6f}")
     print(f"  valid: {report['valid']}, free edges: {report['free_edges']}, volume fraction "
           f"{report['volume_fraction']:.5f} (target {spec.volume_fraction:.5f})")
+    if spec.plates:
+        print(f"  plates: {spec.plates:g} mm on the bottom (z < 0) and the top (z > {spec.box_size[2]:g} mm), "
+              f"fused: volume {report['fuse_volume_error']:+.1e} from lattice + plates")
     print(f"  max deviation {report['deviation_max_mm']:.2e} mm (tolerance {spec.tolerance:.2e}), "
           f"rms {report['deviation_rms_mm']:.2e} mm over {report['deviation_points']} points")
     if report["dropped_fragments"]:
@@ -107,10 +110,12 @@ def cmd_check(args: argparse.Namespace) -> int:
         kinds = ", ".join(f"{v} {k}" for k, v in c.faces_by_kind.items())
         print(f"{args.file}: {'PASSED' if rep['passed'] else 'FAILED'}")
         print(f"  expected: {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity "
-              f"{spec.porosity:.4f}, {spec.cells_label} cells of {spec.cell_size:g} mm")
+              f"{spec.porosity:.4f}, {spec.cells_label} cells of {spec.cell_size:g} mm"
+              + (f", plates {spec.plates:g} mm" if spec.plates else ""))
         print(f"  valid: {c.valid}, solids: {c.solids}, shells: {c.shells}, free edges: {c.free_edges}")
         print(f"  faces: {c.faces} ({kinds}); smallest face {c.smallest_face_area:.3g} mm^2")
-        print(f"  volume {c.volume:.6g} mm^3: volume fraction {result.volume_fraction:.5f} "
+        plates = f" less the plates' {spec.plates_volume:.6g}" if spec.plates else ""
+        print(f"  volume {c.volume:.6g} mm^3{plates}: volume fraction {result.volume_fraction:.5f} "
               f"(target {spec.volume_fraction:.5f}), porosity {1 - result.volume_fraction:.5f}")
         if c.deviation_max is not None:
             print(f"  deviation from the level surfaces: max {c.deviation_max:.3g} mm, rms {c.deviation_rms:.3g} mm "

@@ -61,5 +61,5 @@ def spec_from(args: argparse.Namespace, default_cells: int = 1):
         kind, equation=args.equation, network=args.network, porosity=porosity,
         level=args.level, cell_size=args.cell_size,
         cells=tuple(args.cells) if args.cells else default_cells,
-        tolerance=getattr(args, "tolerance", None),
+        tolerance=getattr(args, "tolerance", None), plates=getattr(args, "plates", None) or 0.0,
     )

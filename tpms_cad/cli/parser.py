@@ -44,6 +44,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "1e-6 mm (default 0.001 x cell size)")
         p.add_argument("--keep-fragments", action="store_true",
                        help="keep tiny corner pieces as extra solids (default: drop and report)")
+        if name == "lattice":
+            p.add_argument("--plates", type=float, default=0.0, metavar="T",
+                           help="fuse solid plates T mm thick onto the bottom and top faces (the compression "
+                           "set-up; the mesh's bottom/top sets are their outer faces); 10 x tolerance to 100 x "
+                           "cell size (default 0: none)")
         p.add_argument("--report", help="write the measurements as JSON")
         p.add_argument("--json", action="store_true", help="print the report as JSON")
         p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file); "
