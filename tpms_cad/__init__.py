@@ -15,6 +15,7 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "unit_cell": "api", "lattice": "api", "build_brep": "api", "build_stl": "api", "write_outputs": "api",
+    "fill": "api",
     "export_step": "io.step", "make_spec": "spec", "check_step": "analysis.stepcheck",
     "tet_mesh": "mesh.tets", "morphology": "analysis.morphology",
 }

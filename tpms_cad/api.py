@@ -90,6 +90,14 @@ class BrepResult:
                           f"(allowed ±{MAX_FUSE_VOLUME_ERROR:g})")
         return failed
 
+    def header_parameters(self) -> dict:
+        """What the STEP header records (tpms-cad check reads it back)."""
+        return self.spec.describe()
+
+    def product_name(self) -> str:
+        s = self.spec
+        return f"tpms {s.surface.name} {s.network} {s.cells_label}"
+
     def report(self) -> dict:
         c = self.check
         return {
@@ -231,6 +239,40 @@ def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 
     return _build(type, cells, porosity=porosity, level=level, network=network, cell_size=cell_size,
                   tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force,
                   plates=plates)
+
+
+def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, level: float | None = None,
+         network: str = "sheet", cell_size: float = 1.0, tolerance: float | None = None,
+         equation: str | None = None, skin: float = 0.0, origin: tuple[float, float, float] | None = None,
+         force: bool = False) -> Solid:
+    """A body filled with a TPMS lattice: lattice of whole cells over the body's bounding box,
+    cut to the body (OCCT booleans), with a solid skin of thickness `skin` inside its surface.
+
+    Args:
+        body: a build123d Solid (or any OCC solid), a STEP path, or a built-in body
+            (tpms_cad.implant.bodies.box / cylinder / tube).
+        type ... equation: the lattice, as make_spec; cell_size in mm.
+        skin: wall thickness in mm inside the body's surface (0: the lattice is open at the cut).
+        origin: where a cell corner sits (default: the lattice is centred on the body's box).
+        force: return a body that failed its checks.
+    Returns:
+        build123d Solid.
+    Raises:
+        InputError: bad input (the message names it). ValidationError: the result failed its
+        checks and force is False.
+    """
+    from build123d import Solid
+
+    from .implant.bodies import from_any
+    from .implant.fill import build_fill, plan_fill
+
+    plan = plan_fill(from_any(body), type, porosity=porosity, level=level, network=network, cell_size=cell_size,
+                     tolerance=tolerance, equation=equation, skin=skin, origin=origin)
+    result = build_fill(plan, force=force)
+    failed = result.failures()
+    if failed and not force:
+        raise ValidationError("; ".join(failed))
+    return Solid(result.occ)
 
 
 @dataclass
@@ -388,13 +430,11 @@ def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], 
     """The B-rep as STEP with the design in its header (and FLAGGED: what failed, if forced)."""
     from .io.step import export_step
 
-    spec = result.spec
-    params = spec.describe()
+    params = result.header_parameters()
     if failed:
         params["FLAGGED"] = "; ".join(failed)
     t0 = time.perf_counter()
-    size = export_step(result.occ, path, params,
-                       name=f"tpms {spec.surface.name} {spec.network} {spec.cells_label}")
+    size = export_step(result.occ, path, params, name=result.product_name())
     out["seconds"]["step_write"] = time.perf_counter() - t0
     out["step_bytes"] = size
     out["output"] = str(path)

@@ -85,6 +85,9 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
     h = read_step_parameters(path)
     if "surface" not in h or "level" not in h:
         return {}
+    if "body" in h:
+        raise InputError(f"'{path}' is a lattice cut to a body ({h['body']}), not a box of cells: check measures "
+                         "box lattices; the fill's own checks ran when it was written (its --report)")
     cells = _header_number(path, {"cells": h.get("cells", "[1, 1, 1]").strip("[] ")}, "cells",
                            lambda v: tuple(int(c) for c in v.split(",")))
     if h["surface"] == "custom":

@@ -7,6 +7,7 @@ import os
 
 from .. import __version__
 from .explore import cmd_calibrate, cmd_report, cmd_study, cmd_types
+from .fill import add_fill_arguments, cmd_fill
 from .make import cmd_brep, cmd_check, cmd_mesh, cmd_stl
 from .options import Parser, add_common, add_spec_arguments
 from .solve import cmd_fea
@@ -58,6 +59,24 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--preview", help="also write a shaded PNG render of the B-rep")
         add_common(p)
         p.set_defaults(func=cmd_brep)
+
+    p = sub.add_parser("fill", help="a body (box, cylinder, tube or STEP solid) filled with a lattice, with a skin",
+                       description="The lattice of whole cells over the body's bounding box, cut to the body by "
+                       "OCCT booleans (lattice and body), with an optional solid skin inside the body's surface: "
+                       "one valid solid STEP, checked like a lattice (validity, free edges, deviation of the "
+                       "lattice faces, cut faces on the body's surface). Floating pieces are dropped and reported.")
+    add_fill_arguments(p)
+    add_spec_arguments(p)
+    p.add_argument("--tolerance", type=float, default=None,
+                   help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
+    p.add_argument("--report", help="write the measurements as JSON")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")
+    p.add_argument("-o", "--output", required=True, help="output .step file")
+    p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
+    p.add_argument("--preview", help="also write a shaded PNG render")
+    add_common(p)
+    p.set_defaults(func=cmd_fill)
 
     p = sub.add_parser("check", help="check any STEP: validity, free edges, porosity, deviation",
                        description="Read a STEP file (ours or another tool's) and check it against the lattice "

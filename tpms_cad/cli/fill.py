@@ -1,0 +1,83 @@
+"""tpms-cad fill: a body (built-in or STEP) filled with a lattice, with an optional skin."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..errors import InputError
+from ..io.files import check_outputs
+from .options import DEFAULT_POROSITY, DEFAULT_TYPE, progress_for
+
+
+def add_fill_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("body (one of)")
+    b = g.add_mutually_exclusive_group(required=True)
+    b.add_argument("--body", metavar="FILE", help="a solid from a STEP file (.step, .stp)")
+    b.add_argument("--box", type=float, nargs=3, metavar=("X", "Y", "Z"), help="a box X x Y x Z mm")
+    b.add_argument("--cylinder", type=float, nargs=2, metavar=("D", "H"), help="a cylinder along z, D x H mm")
+    b.add_argument("--tube", type=float, nargs=3, metavar=("D_OUT", "D_IN", "H"),
+                   help="a tube along z (a spinal cage's shape), outer and inner diameter, height in mm")
+    p.add_argument("--skin", type=float, default=0.0, metavar="T",
+                   help="a solid wall T mm thick inside the body's surface (default 0: the lattice is open at the cut)")
+    p.add_argument("--origin", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                   help="where a cell corner of the lattice sits, to shift its phase against the body "
+                   "(default: the lattice centred on the body's bounding box)")
+
+
+def _body(args: argparse.Namespace):
+    from ..implant import bodies
+
+    if args.body:
+        return bodies.from_any(args.body)
+    if args.box:
+        return bodies.box(*args.box)
+    if args.cylinder:
+        return bodies.cylinder(*args.cylinder)
+    return bodies.tube(*args.tube)
+
+
+def cmd_fill(args: argparse.Namespace) -> int:
+    from ..api import write_outputs
+    from ..implant.fill import build_fill, plan_fill
+
+    if str(args.output).lower().endswith(".stl"):
+        raise InputError("fill writes STEP (-o part.step); an STL of a filled body is not built yet "
+                         "(tpms-cad stl makes lattice boxes)")
+    check_outputs(step=args.output, report=args.report, mesh=args.mesh, preview=args.preview)
+    if args.cells:
+        raise InputError("fill sizes the lattice to the body; --cells is not used (give --cell-size)")
+    progress = progress_for(args)
+    kind = args.type if args.type is not None or args.equation is not None else DEFAULT_TYPE
+    porosity = DEFAULT_POROSITY if args.porosity is None and args.level is None else args.porosity
+    progress.step("reading the body")
+    plan = plan_fill(_body(args), kind, porosity=porosity, level=args.level, network=args.network,
+                     cell_size=args.cell_size, tolerance=args.tolerance, equation=args.equation, skin=args.skin,
+                     origin=args.origin)
+    result = build_fill(plan, progress=progress, force=args.force)
+    report = write_outputs(result, step=args.output, preview=args.preview, mesh=args.mesh, report=args.report,
+                           force=args.force, progress=progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    spec = plan.spec
+    kinds = ", ".join(f"{v} {k}" for k, v in report["faces_by_kind"].items())
+    print(f"wrote {args.output}: {report['solids']} solid(s), {report['faces']} faces ({kinds}), "
+          f"{report['step_bytes'] / 1e6:.2f} MB")
+    print(f"  {plan.body.name} ({report['body_volume_mm3']:.6g} mm^3) filled with {spec.network} "
+          f"{spec.surface.name}, porosity {spec.porosity:.4f}, {spec.cells_label} cells of {spec.cell_size:g} mm"
+          + (f", skin {plan.skin:g} mm" if plan.skin else ""))
+    print(f"  volume {report['volume_mm3']:.6g} mm^3: porosity inside the body {report['porosity_in_body']:.4f}"
+          + (f" (lattice alone {report['lattice_porosity_in_body']:.4f})" if plan.skin else ""))
+    print(f"  valid: {report['valid']}, free edges: {report['free_edges']}; max deviation "
+          f"{report['deviation_max_mm']:.2e} mm (tolerance {spec.tolerance:.2e}); {report['cut_faces']} cut faces, "
+          f"{report['cut_faces_off_surface']} off the body's surface")
+    if report["dropped_pieces"]:
+        print(f"  note: dropped {report['dropped_pieces']} floating piece(s) of together "
+              f"{report['dropped_piece_volume_mm3']:.3g} mm^3")
+    if report.get("flagged"):
+        print(f"  FLAGGED: written with --force although it failed: {', '.join(report['flagged'])}")
+    seconds = report["seconds"]
+    print(f"  time {seconds['total']:.1f} s (lattice {seconds['lattice']:.1f}, booleans {seconds['booleans']:.1f}, "
+          f"checks {seconds['verify']:.1f})")
+    return 0
