@@ -31,6 +31,63 @@ sys.path.insert(0, str(ROOT))
 from tpms_cad import __version__  # noqa: E402
 
 CLI = [sys.executable, "-m", "tpms_cad.cli"]
+REPEATS = 3  # unit cells: the median of this many runs
+
+# implant-shaped fills (issue 11): (label, fill arguments)
+FILLS = [
+    ("cylinder D 10 x H 5, gyroid 0.7, 2 mm cells", ["--cylinder", "10", "5", "--type", "gyroid", "--porosity", "0.7",
+                                                     "--cell-size", "2"]),
+    ("the same, skin 0.5 mm", ["--cylinder", "10", "5", "--type", "gyroid", "--porosity", "0.7", "--cell-size", "2",
+                               "--skin", "0.5"]),
+    ("tube D 12 / 6 x H 8, diamond 0.6, 3 mm cells, skin 0.4 mm",
+     ["--tube", "12", "6", "8", "--type", "diamond", "--porosity", "0.6", "--cell-size", "3", "--skin", "0.4"]),
+]
+
+
+def run_fill(case: tuple[str, list[str]]) -> dict:
+    """One fill command, then gmsh on its STEP (separately timed: the mesh is not part of the fill)."""
+    label, fill_args = case
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "case.step")
+        t0 = time.perf_counter()
+        proc = subprocess.run(CLI + ["fill", *fill_args, "--json", "-q", "-o", out], capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        row = {"label": label, "command": "tpms-cad fill " + " ".join(fill_args) + " -o case.step", "wall_s": wall,
+               "peak_mb": peak, "ok": proc.returncode == 0}
+        if not row["ok"]:
+            row["error"] = (proc.stderr.strip().splitlines() or ["?"])[-1]
+            return row
+        rep = json.loads(proc.stdout)
+        row.update(step_mb=os.path.getsize(out) / 1e6, faces=rep["faces"], failures=rep["failures"],
+                   porosity=rep["porosity_in_body"], dropped=rep["dropped_pieces"], seconds=rep["seconds"])
+        t0 = time.perf_counter()
+        mesh = subprocess.run(CLI + ["mesh", out, "-o", os.path.join(tmp, "case.msh"), "--json", "-q"],
+                              capture_output=True, text=True)
+        row["mesh_s"] = time.perf_counter() - t0
+        if mesh.returncode == 0:
+            m = json.loads(mesh.stdout)
+            row.update(sicn=m["sicn_min"], tets=m["elements"])
+        else:
+            row["mesh_error"] = (mesh.stderr.strip().splitlines() or ["?"])[-1]
+    print(f"{label}: {wall:6.1f} s  {row.get('step_mb', 0):7.2f} MB  peak {peak:6.0f} MB  ok {row['ok']}", flush=True)
+    return row
+
+
+def _fill_table(rows: list[dict]) -> list[str]:
+    lines = ["| body and lattice | wall (s) | lattice / booleans / checks (s) | STEP (MB) | faces | porosity in body "
+             "| dropped pieces | checks pass | peak RSS (MB) | gmsh: tets, min SICN (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if not r["ok"]:
+            lines.append(f"| {r['label']} | {r['wall_s']:.1f} | failed: {r['error']} |")
+            continue
+        s = r["seconds"]
+        mesh = (f"{r['tets']}, {r['sicn']:.3f} ({r['mesh_s']:.0f})" if "sicn" in r else f"failed: {r['mesh_error']}")
+        lines.append(f"| {r['label']} | {r['wall_s']:.1f} | {s['lattice']:.1f} / {s['booleans']:.1f} / {s['verify']:.1f} "
+                     f"| {r['step_mb']:.2f} | {r['faces']} | {r['porosity']:.4f} | {r['dropped']} "
+                     f"| {not r['failures']} | {r['peak_mb']:.0f} | {mesh} |")
+    return lines
 
 
 def run_case(case: tuple[str, float, int, float | None]) -> dict:
@@ -42,9 +99,12 @@ def run_case(case: tuple[str, float, int, float | None]) -> dict:
         cmd += ["--type", name, "--porosity", str(porosity), "--json", "--quiet", "-o", out]
         if tolerance is not None:
             cmd += ["--tolerance", f"{tolerance:g}"]
-        t0 = time.perf_counter()
-        proc = subprocess.run(CLI + cmd, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
+        walls = []
+        for _ in range(REPEATS if cells == 1 else 1):  # a cell's few seconds vary by +-15 % here
+            t0 = time.perf_counter()
+            proc = subprocess.run(CLI + cmd, capture_output=True, text=True)
+            walls.append(time.perf_counter() - t0)
+        wall = sorted(walls)[len(walls) // 2]
         size = os.path.getsize(out) if os.path.exists(out) else 0
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     row = {"type": name, "porosity": porosity, "cells": cells, "tolerance": tolerance, "wall_s": wall,
@@ -88,6 +148,8 @@ def main() -> None:
     ap.add_argument("--cells", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--no-large", action="store_true", help="skip the 6x6x6 gyroid and I-WP")
     ap.add_argument("--no-tolerances", action="store_true", help="skip the tolerance table (G, D cells)")
+    ap.add_argument("--no-fills", action="store_true", help="skip the implant-shaped fills")
+    ap.add_argument("--only-fills", action="store_true", help="only the fills (their table replaces the file's)")
     ap.add_argument("--jobs", type=int, default=1, help="cases at a time (1: times are not shared with another case)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"))
     args = ap.parse_args()
@@ -96,9 +158,13 @@ def main() -> None:
         main_cases += [(name, args.porosity, 6, None) for name in ("gyroid", "iwp") if name in args.types]
     tol_cases = [] if args.no_tolerances else [
         (name, args.porosity, 1, t) for name in ("gyroid", "diamond") for t in (1e-2, 1e-3, 1e-4, 1e-5)]
+    if args.only_fills:
+        main_cases, tol_cases = [], []
+    fills = [] if args.no_fills else FILLS
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs, max_tasks_per_child=1) as pool:
         rows = list(pool.map(run_case, main_cases + tol_cases))
+        fill_rows = list(pool.map(run_fill, fills))
     wall = time.perf_counter() - t0
     lines = [
         "# Benchmarks",
@@ -114,10 +180,18 @@ def main() -> None:
         "the cell size L; the default tolerance is 1e-3 L.",
         "",
     ]
-    lines += _table(rows[: len(main_cases)], False)
+    lines[-2] += f" Unit-cell rows are the median of {REPEATS} runs."
+    if main_cases:
+        lines += _table(rows[: len(main_cases)], False)
     if tol_cases:
         lines += ["", "## Size and time against tolerance (unit cells)", ""]
         lines += _table(rows[len(main_cases):], True)
+    if fill_rows:
+        lines += ["", "## Implant-shaped fills (tpms-cad fill)", "",
+                  "Each row is `tpms-cad fill ... -o case.step` timed as above (the lattice build, the OCCT "
+                  "booleans, the checks and the STEP write), then `tpms-cad mesh case.step` on the result "
+                  "(gmsh, default size 0.1 x cell size; its time in brackets).", ""]
+        lines += _fill_table(fill_rows)
     Path(args.out).write_text("\n".join(lines) + "\n")
     print(f"wrote {args.out}")
 

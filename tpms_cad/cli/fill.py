@@ -13,7 +13,8 @@ from .options import DEFAULT_POROSITY, DEFAULT_TYPE, progress_for
 def add_fill_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("body (one of)")
     b = g.add_mutually_exclusive_group(required=True)
-    b.add_argument("--body", metavar="FILE", help="a solid from a STEP file (.step, .stp)")
+    b.add_argument("--body", metavar="FILE", help="a solid from a STEP file (.step, .stp), or a closed mesh "
+                   "from an STL file (STL output only)")
     b.add_argument("--box", type=float, nargs=3, metavar=("X", "Y", "Z"), help="a box X x Y x Z mm")
     b.add_argument("--cylinder", type=float, nargs=2, metavar=("D", "H"), help="a cylinder along z, D x H mm")
     b.add_argument("--tube", type=float, nargs=3, metavar=("D_OUT", "D_IN", "H"),
@@ -23,6 +24,37 @@ def add_fill_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--origin", type=float, nargs=3, metavar=("X", "Y", "Z"),
                    help="where a cell corner of the lattice sits, to shift its phase against the body "
                    "(default: the lattice centred on the body's bounding box)")
+    p.add_argument("--resolution", type=int, default=48,
+                   help="STL output (-o part.stl): samples per cell edge, 8..400 (default 48)")
+    p.add_argument("--max-faces", type=int, default=None, metavar="N",
+                   help="refuse a fill whose estimated B-rep faces exceed N (default 60000: booleans on more "
+                   "take minutes and gigabytes)")
+
+
+def _fill_stl(args: argparse.Namespace, plan, progress) -> int:
+    """The filled body as STL, from the implicit field (any body: built-in, STEP or STL)."""
+    from ..api import write_outputs
+    from ..implant.implicit import fill_mesh
+
+    result = fill_mesh(plan.body, plan.spec, plan.corner, plan.skin, args.resolution, progress)
+    report = write_outputs(result, stl=args.output, preview=args.preview, report=args.report, force=args.force,
+                           progress=progress)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"wrote {args.output}: {report['triangles']} triangles, "
+          f"{'watertight' if report['watertight'] else 'NOT watertight'}, {report['bodies']} body(ies)")
+    print(f"  {plan.body.name} ({report['body_volume_mm3']:.6g} mm^3) filled with {plan.spec.network} "
+          f"{plan.spec.surface.name}, porosity {plan.spec.porosity:.4f}, cells of {plan.spec.cell_size:g} mm"
+          + (f", skin {plan.skin:g} mm" if plan.skin else ""))
+    print(f"  volume {report['volume_mm3']:.6g} mm^3: porosity inside the body {report['porosity_in_body']:.4f}")
+    if report["dropped_pieces"]:
+        print(f"  note: dropped {report['dropped_pieces']} floating piece(s) of together "
+              f"{report['dropped_piece_volume_mm3']:.3g} mm^3")
+    if report.get("flagged"):
+        print(f"  FLAGGED: written with --force although it failed: {', '.join(report['flagged'])}")
+    print(f"  time {report['seconds']['total']:.1f} s")
+    return 0
 
 
 def _body(args: argparse.Namespace):
@@ -41,10 +73,13 @@ def cmd_fill(args: argparse.Namespace) -> int:
     from ..api import write_outputs
     from ..implant.fill import build_fill, plan_fill
 
-    if str(args.output).lower().endswith(".stl"):
-        raise InputError("fill writes STEP (-o part.step); an STL of a filled body is not built yet "
-                         "(tpms-cad stl makes lattice boxes)")
-    check_outputs(step=args.output, report=args.report, mesh=args.mesh, preview=args.preview)
+    as_stl = str(args.output).lower().endswith(".stl")
+    if as_stl:
+        if args.mesh:
+            raise InputError("--mesh tet-meshes a STEP output; give -o part.step")
+        check_outputs(stl=args.output, report=args.report, preview=args.preview)
+    else:
+        check_outputs(step=args.output, report=args.report, mesh=args.mesh, preview=args.preview)
     if args.cells:
         raise InputError("fill sizes the lattice to the body; --cells is not used (give --cell-size)")
     progress = progress_for(args)
@@ -53,7 +88,10 @@ def cmd_fill(args: argparse.Namespace) -> int:
     progress.step("reading the body")
     plan = plan_fill(_body(args), kind, porosity=porosity, level=args.level, network=args.network,
                      cell_size=args.cell_size, tolerance=args.tolerance, equation=args.equation, skin=args.skin,
-                     origin=args.origin)
+                     origin=args.origin, stl_resolution=args.resolution if as_stl else None,
+                     **({} if args.max_faces is None else {"max_faces": args.max_faces}))
+    if as_stl:
+        return _fill_stl(args, plan, progress)
     result = build_fill(plan, progress=progress, force=args.force)
     report = write_outputs(result, step=args.output, preview=args.preview, mesh=args.mesh, report=args.report,
                            force=args.force, progress=progress)

@@ -72,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", help="write the measurements as JSON")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")
-    p.add_argument("-o", "--output", required=True, help="output .step file")
+    p.add_argument("-o", "--output", required=True,
+                   help="output .step (B-rep, booleans) or .stl (from the implicit field, for printing)")
     p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
     p.add_argument("--preview", help="also write a shaded PNG render")
     add_common(p)

@@ -1,8 +1,9 @@
-"""The bodies a lattice fills: built-in box, cylinder and tube, or a solid read from STEP.
+"""The bodies a lattice fills: built-in box, cylinder and tube, a solid read from STEP, or a
+closed triangle mesh read from STL (STL output only).
 
-Every body comes with its inward offset (the inside of a skin of thickness t) and, for the
-built-in ones, an exact membership test, which the tests use for their independent volume
-estimates. Built-in bodies sit with their bounding box's minimum corner at the origin, axis z.
+B-rep bodies come with their inward offset (the inside of a skin of thickness t); the
+built-in ones also with their exact signed distance, which the STL output samples. Built-in
+bodies sit with their bounding box's minimum corner at the origin, axis z.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
@@ -25,18 +26,43 @@ from OCP.TopoDS import TopoDS_Shape
 from ..errors import InputError, ValidationError
 from ..occtools import solids
 
-Inside = Callable[[np.ndarray], np.ndarray]  # points (n, 3) -> bool (n,)
+if TYPE_CHECKING:
+    import trimesh
+
+Distance = Callable[[np.ndarray], np.ndarray]  # points (..., 3) -> signed distance (...), < 0 inside
 
 
 @dataclass
 class Body:
-    """A closed solid to fill, and how to make its inward offset."""
+    """A closed solid to fill: as OCC B-rep (STEP output), and as a signed distance or a
+    closed triangle mesh (STL output)."""
 
     name: str  # as said in messages and reports: "cylinder D 10 x H 5 mm"
-    shape: TopoDS_Shape
-    inset: Callable[[float], TopoDS_Shape]  # t -> the body shrunk by t (the inside of a skin)
-    inside: Inside | None = None  # exact membership (built-in bodies), for independent checks
+    shape: TopoDS_Shape | None  # None for a mesh body (STL output only)
+    inset: Callable[[float], TopoDS_Shape] | None  # t -> the body shrunk by t (the inside of a skin)
+    distance: Distance | None = None  # exact signed distance (built-in bodies)
     smallest: float = math.inf  # the body's thinnest dimension (wall, height, diameter), mm
+    mesh: "trimesh.Trimesh | None" = None  # a closed triangle mesh (STL bodies)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The bounding box of the body's geometry (not padded by tolerances)."""
+        if self.mesh is not None:
+            return np.array(self.mesh.bounds[0], float), np.array(self.mesh.bounds[1], float)
+        from OCP.Bnd import Bnd_Box
+        from OCP.BRepBndLib import BRepBndLib
+
+        box = Bnd_Box()
+        BRepBndLib.AddOptimal_s(self.shape, box, False, False)
+        lo, hi = box.CornerMin(), box.CornerMax()
+        return np.array([lo.X(), lo.Y(), lo.Z()]), np.array([hi.X(), hi.Y(), hi.Z()])
+
+
+def _round_prism(radial: np.ndarray, z: np.ndarray, height: float) -> np.ndarray:
+    """Signed distance of a solid of revolution about z between z = 0 and height, given the
+    signed distance `radial` of the point's radius to the profile's radial extent."""
+    dz = np.abs(z - height / 2) - height / 2
+    outside = np.hypot(np.maximum(radial, 0), np.maximum(dz, 0))
+    return outside + np.minimum(np.maximum(radial, dz), 0)
 
 
 def _positive(name: str, value: float) -> float:
@@ -56,11 +82,14 @@ def box(x: float, y: float, z: float) -> Body:
     def inset(t: float) -> TopoDS_Shape:
         return BRepPrimAPI_MakeBox(gp_Pnt(t, t, t), gp_Pnt(x - t, y - t, z - t)).Shape()
 
-    def inside(p: np.ndarray) -> np.ndarray:
-        return np.all((p >= 0) & (p <= (x, y, z)), axis=1)
+    half = np.array([x, y, z]) / 2
+
+    def distance(p: np.ndarray) -> np.ndarray:
+        q = np.abs(p - half) - half
+        return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
 
     return Body(f"box {x:g} x {y:g} x {z:g} mm", BRepPrimAPI_MakeBox(gp_Pnt(0, 0, 0), gp_Pnt(x, y, z)).Shape(),
-                inset, inside, min(x, y, z))
+                inset, distance, min(x, y, z))
 
 
 def cylinder(diameter: float, height: float) -> Body:
@@ -70,10 +99,10 @@ def cylinder(diameter: float, height: float) -> Body:
     def inset(t: float) -> TopoDS_Shape:
         return _cylinder(r - t, h - 2 * t, t, r)
 
-    def inside(p: np.ndarray) -> np.ndarray:
-        return ((p[:, 0] - r) ** 2 + (p[:, 1] - r) ** 2 <= r * r) & (p[:, 2] >= 0) & (p[:, 2] <= h)
+    def distance(p: np.ndarray) -> np.ndarray:
+        return _round_prism(np.hypot(p[..., 0] - r, p[..., 1] - r) - r, p[..., 2], h)
 
-    return Body(f"cylinder D {d:g} x H {h:g} mm", _cylinder(r, h, 0.0, r), inset, inside, min(d, h))
+    return Body(f"cylinder D {d:g} x H {h:g} mm", _cylinder(r, h, 0.0, r), inset, distance, min(d, h))
 
 
 def tube(outer: float, inner: float, height: float) -> Body:
@@ -81,7 +110,7 @@ def tube(outer: float, inner: float, height: float) -> Body:
     do, di, h = (_positive(n, v) for n, v in (("tube outer diameter", outer), ("tube inner diameter", inner),
                                                ("tube height", height)))
     if di >= do:
-        raise InputError(f"the tube's inner diameter ({di:g} mm) must be smaller than its outer ({do:g} mm)",
+        raise InputError(f"tube: the inner diameter ({di:g} mm) must be smaller than the outer ({do:g} mm)",
                          param="tube")
     ro, ri = do / 2, di / 2
 
@@ -92,11 +121,11 @@ def tube(outer: float, inner: float, height: float) -> Body:
     def inset(t: float) -> TopoDS_Shape:
         return ring(ro - t, ri + t, t, h - 2 * t)
 
-    def inside(p: np.ndarray) -> np.ndarray:
-        rr = (p[:, 0] - ro) ** 2 + (p[:, 1] - ro) ** 2
-        return (rr <= ro * ro) & (rr >= ri * ri) & (p[:, 2] >= 0) & (p[:, 2] <= h)
+    def distance(p: np.ndarray) -> np.ndarray:
+        rho = np.hypot(p[..., 0] - ro, p[..., 1] - ro)
+        return _round_prism(np.abs(rho - (ro + ri) / 2) - (ro - ri) / 2, p[..., 2], h)
 
-    return Body(f"tube D {do:g} / {di:g} x H {h:g} mm", _solid(ring(ro, ri, 0.0, h), "tube"), inset, inside,
+    return Body(f"tube D {do:g} / {di:g} x H {h:g} mm", _solid(ring(ro, ri, 0.0, h), "tube"), inset, distance,
                 min((do - di) / 2, h))
 
 
@@ -140,6 +169,30 @@ def from_step(path: str | os.PathLike) -> Body:
     return from_shape(read_step(path), f"'{os.path.basename(path)}'")
 
 
+def from_mesh(mesh: "trimesh.Trimesh", name: str) -> Body:
+    """A body from a closed triangle mesh (segmented CT, ...): STL output only."""
+    if not (mesh.is_watertight and mesh.is_winding_consistent) or len(mesh.faces) == 0:
+        raise InputError(f"{name} is not a closed mesh (watertight {mesh.is_watertight}, consistent winding "
+                         f"{mesh.is_winding_consistent}): a body must enclose a volume", param="body")
+    if mesh.volume < 0:
+        mesh = mesh.copy()
+        mesh.invert()
+    return Body(name, None, None, None, mesh=mesh)
+
+
+def from_stl(path: str | os.PathLike) -> Body:
+    import trimesh
+
+    from ..io.files import require_file
+
+    require_file(path)
+    try:
+        mesh = trimesh.load_mesh(str(path), file_type="stl", process=True)
+    except Exception as exc:  # trimesh raises many kinds for a bad file
+        raise InputError(f"'{path}' is not a readable STL: {exc}", param="body") from None
+    return from_mesh(mesh, f"'{os.path.basename(path)}'")
+
+
 def from_any(body) -> Body:
     """A Body from what a caller has: a Body, a build123d shape, an OCC shape or a STEP path."""
     if isinstance(body, Body):
@@ -149,12 +202,13 @@ def from_any(body) -> Body:
         if suffix in (".step", ".stp"):
             return from_step(body)
         if suffix == ".stl":
-            raise InputError(f"'{body}' is an STL mesh: filling a mesh body is not built yet; give the body as "
-                             "STEP (a solid), or use --box, --cylinder or --tube", param="body")
+            return from_stl(body)
         raise InputError(f"'{body}' is neither a STEP (.step, .stp) nor an STL file", param="body")
     shape = getattr(body, "wrapped", body)  # build123d shapes hold the OCC shape
     if isinstance(shape, TopoDS_Shape):
         return from_shape(shape, "the given solid")
+    if hasattr(body, "vertices") and hasattr(body, "faces") and hasattr(body, "is_watertight"):
+        return from_mesh(body, "the given mesh")
     raise InputError(f"body must be a build123d Solid, an OCC shape, a STEP path or a built-in body "
                      f"(tpms_cad.implant.cylinder(...)), got {type(body).__name__}", param="body")
 

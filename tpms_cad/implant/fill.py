@@ -16,8 +16,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from OCP.Bnd import Bnd_Box
-from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepClass3d import BRepClass3d_SolidClassifier
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_BSplineSurface
@@ -52,22 +50,16 @@ class FillPlan:
     faces_estimate: int
 
 
-def body_box(shape) -> tuple[np.ndarray, np.ndarray]:
-    """The body's bounding box from its geometry (not padded by tolerances)."""
-    box = Bnd_Box()
-    BRepBndLib.AddOptimal_s(shape, box, False, False)
-    lo, hi = box.CornerMin(), box.CornerMax()
-    return np.array([lo.X(), lo.Y(), lo.Z()]), np.array([hi.X(), hi.Y(), hi.Z()])
-
-
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
               level: float | None = None, network: str = "sheet", cell_size: float = 1.0,
               tolerance: float | None = None, equation: str | None = None, skin: float = 0.0,
-              origin: tuple[float, float, float] | None = None, max_faces: int = MAX_FILL_FACES) -> FillPlan:
-    """Check every input and size the covering lattice; refuse what cannot be built well."""
+              origin: tuple[float, float, float] | None = None, max_faces: int = MAX_FILL_FACES,
+              stl_resolution: int | None = None) -> FillPlan:
+    """Check every input and size the covering lattice; refuse what cannot be built well.
+    stl_resolution: plan an STL (samples per cell edge) instead of a B-rep."""
     from ..brep.cells import build_skeleton
 
-    lo, hi = body_box(body.shape)
+    lo, hi = body.bounds()
     extent = hi - lo
     if not np.all(extent > 0):
         raise InputError(f"the body {body.name} has no volume (bounding box {extent.round(6).tolist()} mm)", param="body")
@@ -90,8 +82,18 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
     cells = tuple(int(n) for n in last - first)
     spec = make_spec(type, porosity=porosity, level=level, network=network, cell_size=cell_size,
                      tolerance=tolerance, equation=equation, cells=cells)
-    per_cell = len(build_skeleton(spec).charts) + 6
-    estimate = per_cell * math.prod(cells)
+    if stl_resolution is not None:
+        from ..mesh.capped import check_resolution
+        from .implicit import check_grid
+
+        check_grid(lo, hi, cell_size / check_resolution(stl_resolution), stl_resolution)
+        estimate = 0
+    elif body.shape is None:
+        raise InputError(f"{body.name} is a triangle mesh: it is filled as STL (-o part.stl); a B-rep "
+                         "(STEP) needs a B-rep body", param="body")
+    else:
+        per_cell = len(build_skeleton(spec).charts) + 6
+        estimate = per_cell * math.prod(cells)
     if estimate > max_faces:
         raise InputError(f"filling {body.name} with {spec.cells_label} cells of {cell_size:g} mm needs about "
                          f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "

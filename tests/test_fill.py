@@ -1,0 +1,272 @@
+"""tpms-cad fill: a lattice cut to a body, with and without a skin. Each result is checked
+against OCCT directly (validity, one solid, free edges, STEP re-read) and against an
+independent volume estimate: two million random points, inside the body (analytic) and inside
+the TPMS network or the skin band (the equations written out here)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from helpers import occ_read_step, occ_valid, occ_volume, run_cli
+
+from tpms_cad.errors import InputError
+from tpms_cad.implant import bodies
+from tpms_cad.implant.fill import build_fill, plan_fill
+from tpms_cad.implant.implicit import fill_mesh
+
+POINTS = 2_000_000
+
+
+def gyroid(q):
+    x, y, z = q.T
+    return np.sin(x) * np.cos(y) + np.sin(y) * np.cos(z) + np.sin(z) * np.cos(x)
+
+
+def diamond(q):
+    x, y, z = q.T
+    return np.cos(x) * np.cos(y) * np.cos(z) - np.sin(x) * np.sin(y) * np.sin(z)
+
+
+def in_cylinder(p, d, h, inset=0.0):
+    r = d / 2
+    return (((p[:, 0] - r) ** 2 + (p[:, 1] - r) ** 2 <= (r - inset) ** 2)
+            & (p[:, 2] >= inset) & (p[:, 2] <= h - inset))
+
+
+def in_tube(p, do, di, h, inset=0.0):
+    rr = (p[:, 0] - do / 2) ** 2 + (p[:, 1] - do / 2) ** 2
+    return (rr <= (do / 2 - inset) ** 2) & (rr >= (di / 2 + inset) ** 2) & (p[:, 2] >= inset) & (p[:, 2] <= h - inset)
+
+
+def estimate(result, inside, field, box_hi, skin, box_lo=(0.0, 0.0, 0.0)):
+    """Volume of {inside the body} and ({in the network} or {in the skin band}), by sampling
+    the box [box_lo, box_hi]."""
+    rng = np.random.default_rng(7)
+    lo = np.asarray(box_lo, float)
+    p = lo + rng.random((POINTS, 3)) * (np.asarray(box_hi) - lo)
+    spec = result.spec
+    corner = result.plan.corner if hasattr(result, "plan") else result.corner
+    q = (p - np.array(corner)) * (2 * np.pi / spec.cell_size)
+    net = np.abs(field(q)) <= spec.level
+    solid = inside(p, 0.0) & (net | ~inside(p, skin)) if skin else inside(p, 0.0) & net
+    share, size = solid.mean(), np.prod(np.asarray(box_hi) - lo)
+    return size * share, size * np.sqrt(share * (1 - share) / POINTS)
+
+
+def cut_face_points(shape):
+    """Triangulation nodes of the faces that are not B-splines (the body's planes and cylinder)."""
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.GeomAbs import GeomAbs_BSplineSurface
+
+    from tpms_cad.occtools import faces, triangulation
+
+    BRepMesh_IncrementalMesh(shape, 0.02, False, 0.3, False)
+    pts = [triangulation(f)[0] for f in faces(shape) if BRepAdaptor_Surface(f).GetType() != GeomAbs_BSplineSurface]
+    return np.concatenate(pts)
+
+
+def cylinder_distance(p, d, h):
+    """Distance of points on or in a cylinder's surface to that surface."""
+    r = np.hypot(p[:, 0] - d / 2, p[:, 1] - d / 2)
+    return np.minimum.reduce([np.abs(r - d / 2), np.abs(p[:, 2]), np.abs(p[:, 2] - h)])
+
+
+@pytest.fixture(scope="module", params=[0.0, 0.4], ids=["no-skin", "skin-0.4"])
+def small_cylinder(request, tmp_path_factory):
+    """Cylinder D 4 x H 3 mm, gyroid 0.7, 2 mm cells: the result and its STEP (via the CLI)."""
+    skin = request.param
+    out = tmp_path_factory.mktemp("fill") / "cyl.step"
+    r = run_cli("fill", "--cylinder", 4, 3, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2,
+                "--skin", skin, "-o", out, "--json", "-q")
+    assert r.returncode == 0, r.stderr
+    plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2, skin=skin)
+    return skin, build_fill(plan), out, json.loads(r.stdout)
+
+
+def test_filled_cylinder_is_one_valid_closed_solid(small_cylinder):
+    skin, result, out, rep = small_cylinder
+    assert rep["failures"] == [] and result.failures() == []
+    assert rep["valid"] and rep["solids"] == 1 and rep["free_edges"] == 0
+    assert rep["deviation_points"] > 1000 and rep["deviation_max_mm"] <= 2e-3
+    assert rep["cut_faces"] > 0 and rep["cut_faces_off_surface"] == 0
+    # the CLI's file and this process's build are the same body
+    assert rep["volume_mm3"] == pytest.approx(result.check.volume, rel=1e-9)
+    shape = occ_read_step(out)
+    assert occ_valid(shape)
+    # Not 1e-6 as for lattices: the booleans' new edges carry pcurves that OCCT's STEP reader
+    # rebuilds, moving the cut faces' trims by up to ~2e-4 mm (measured -1.2e-5 relative here,
+    # up to 9e-5 without the fuzzy value); a known gap, see the issue notes.
+    assert occ_volume(shape) == pytest.approx(rep["volume_mm3"], rel=2e-4)
+
+
+def test_filled_cylinder_volume_matches_an_independent_estimate(small_cylinder):
+    skin, result, _, _ = small_cylinder
+    v, sigma = estimate(result, lambda p, t: in_cylinder(p, 4, 3, t), gyroid, (4, 4, 3), skin)
+    assert sigma / v < 0.002
+    assert result.check.volume == pytest.approx(v, rel=0.005)
+
+
+def test_filled_cylinder_outer_surface_is_the_cylinder(small_cylinder):
+    skin, result, _, _ = small_cylinder
+    pts = cut_face_points(result.occ)
+    outer = cylinder_distance(pts, 4, 3) <= 1e-2
+    assert outer.sum() > 100
+    assert cylinder_distance(pts[outer], 4, 3).max() <= result.spec.tolerance
+    if skin:  # the rest lie on the skin's inner surface
+        inner = cylinder_distance(pts[~outer] - skin, 4 - 2 * skin, 3 - 2 * skin)
+        assert inner.max() <= result.spec.tolerance
+
+
+def test_fill_api_takes_a_build123d_solid():
+    import build123d as bd
+
+    import tpms_cad
+
+    body = bd.Box(3, 3, 3, align=(bd.Align.MIN, bd.Align.MIN, bd.Align.MIN))
+    part = tpms_cad.fill(body, "primitive", porosity=0.7, cell_size=1.5)
+    assert isinstance(part, bd.Solid) and part.is_valid
+    assert 0.2 * 27 < part.volume < 0.4 * 27  # about 30 % of the box is solid
+
+
+def test_face_limit_is_estimated_first():
+    with pytest.raises(InputError, match=r"needs about \d+ faces \(\d+ per cell\), more than the limit of 500"):
+        plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2, max_faces=500)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--cylinder", "4", "3", "--cell-size", "5"], "--cell-size 5 mm is larger than the body cylinder D 4 x H 3 mm"),
+    (["--cylinder", "4", "3", "--cell-size", "2", "--skin", "1.5"], "--skin 1.5 mm is too thick for the body"),
+    (["--cylinder", "4", "3", "--skin", "-1"], "--skin must be 0 (none) or a positive thickness"),
+    (["--cylinder", "-4", "3"], "cylinder diameter must be a positive length"),
+    (["--tube", "6", "8", "3"], "--tube: the inner diameter (8 mm) must be smaller than the outer (6 mm)"),
+    (["--box", "3", "3", "3", "--cells", "2"], "fill sizes the lattice to the body; --cells is not used"),
+    (["--body", "missing.step"], "missing.step"),
+])
+def test_bad_fill_input_is_one_line_and_writes_nothing(args, message, tmp_path):
+    out = tmp_path / "x.step"
+    r = run_cli("fill", *args, "-o", out, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def _open_box_step(path):
+    """A STEP of a box's shell with one face left out: not closed, not a solid."""
+    from OCP.BRep import BRep_Builder
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
+    from OCP.gp import gp_Pnt
+    from OCP.TopoDS import TopoDS_Shell
+
+    from tpms_cad import export_step
+    from tpms_cad.occtools import faces
+
+    shell, builder = TopoDS_Shell(), BRep_Builder()
+    builder.MakeShell(shell)
+    for face in list(faces(BRepPrimAPI_MakeBox(gp_Pnt(0, 0, 0), gp_Pnt(3, 3, 3)).Shape()))[1:]:
+        builder.Add(shell, face)
+    export_step(shell, path)
+
+
+def test_a_body_that_is_not_a_closed_solid_is_refused(tmp_path):
+    body = tmp_path / "open.step"
+    _open_box_step(body)
+    out = tmp_path / "x.step"
+    r = run_cli("fill", "--body", body, "-o", out)
+    assert r.returncode == 2
+    assert "must be one closed solid; it holds 0 solids" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_a_step_body_is_filled(tmp_path):
+    """A STEP solid from another tool (a build123d box written by OCCT), filled with a skin."""
+    import build123d as bd
+
+    body = tmp_path / "block.step"
+    bd.export_step(bd.Box(4, 4, 2.5, align=(bd.Align.MIN, bd.Align.MIN, bd.Align.MIN)), str(body))
+    out = tmp_path / "block_filled.step"
+    r = run_cli("fill", "--body", body, "--type", "primitive", "--cell-size", 2, "--skin", 0.3, "-o", out,
+                "--json", "-q")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["failures"] == [] and rep["solids"] == 1 and rep["free_edges"] == 0
+    # a box is its own exact estimate: skin band + lattice inside; here only bounds on it
+    assert rep["body_volume_mm3"] == pytest.approx(40.0, rel=1e-9)
+    assert rep["skin_volume_mm3"] == pytest.approx(40.0 - 3.4 * 3.4 * 1.9, rel=1e-6)
+    assert 0.25 < rep["lattice_porosity_in_body"] < 0.9
+    assert occ_valid(occ_read_step(out))
+
+
+@pytest.mark.parametrize("skin", [0.0, 0.4])
+def test_stl_fill_of_a_cylinder(skin):
+    """The same cylinder for printing: watertight, one body, volume within 1 % of the estimate."""
+    plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2, skin=skin, stl_resolution=48)
+    result = fill_mesh(plan.body, plan.spec, plan.corner, skin, 48)
+    assert result.failures() == []
+    m = result.mesh
+    assert m.is_watertight and m.is_winding_consistent and result.bodies == 1
+    v, sigma = estimate(result, lambda p, t: in_cylinder(p, 4, 3, t), gyroid, (4, 4, 3), skin)
+    assert float(m.volume) == pytest.approx(v, rel=0.01)
+    x, y, z = m.vertices.T  # every vertex on or inside the cylinder (the cut is not rounded outward)
+    assert np.max(np.maximum.reduce([np.hypot(x - 2, y - 2) - 2, -z, z - 3])) <= 1e-3
+
+
+def test_an_stl_body_fills_to_stl(tmp_path):
+    """A sphere of radius 4 from trimesh, as an STL body: to STL output, watertight, one body,
+    volume within 1 % of the estimate; to STEP output it is refused in one line."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=4.0)
+    body = tmp_path / "sphere.stl"
+    sphere.export(body)
+    out = tmp_path / "filled.stl"
+    r = run_cli("fill", "--body", body, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2, "-o", out,
+                "--json", "-q")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["watertight"] and rep["bodies"] == 1 and rep["failures"] == []
+    filled = trimesh.load_mesh(out)
+    assert filled.is_watertight and filled.volume == pytest.approx(rep["volume_mm3"], rel=1e-6)
+    corner = rep["parameters"]["lattice_corner"]
+
+    class Result:  # what estimate() reads
+        spec = plan_fill(bodies.from_mesh(sphere, "sphere"), "gyroid", porosity=0.7, cell_size=2,
+                         stl_resolution=48).spec
+
+    Result.corner = corner
+    v, _ = estimate(Result, lambda p, t: np.linalg.norm(p, axis=1) <= 4.0, gyroid, (4, 4, 4), 0.0, (-4, -4, -4))
+    assert rep["volume_mm3"] == pytest.approx(v, rel=0.01)
+    step = tmp_path / "filled.step"
+    r = run_cli("fill", "--body", body, "--cell-size", 2, "-o", step)
+    assert r.returncode == 2 and "is a triangle mesh: it is filled as STL" in r.stderr
+    assert not step.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("skin", [0.0, 0.5])
+def test_the_issues_cylinder(skin):
+    """Cylinder D 10 x H 5 mm, gyroid 0.7, 2 mm cells (the issue's case; ~55 s each)."""
+    plan = plan_fill(bodies.cylinder(10, 5), "gyroid", porosity=0.7, cell_size=2, skin=skin)
+    result = build_fill(plan)
+    assert result.failures() == []
+    c = result.check
+    assert c.valid and c.solids == 1 and c.free_edges == 0
+    v, _ = estimate(result, lambda p, t: in_cylinder(p, 10, 5, t), gyroid, (10, 10, 5), skin)
+    assert c.volume == pytest.approx(v, rel=0.005)
+    pts = cut_face_points(result.occ)
+    outer = cylinder_distance(pts, 10, 5) <= 1e-2
+    assert cylinder_distance(pts[outer], 10, 5).max() <= result.spec.tolerance
+
+
+@pytest.mark.slow
+def test_the_issues_tube(tmp_path):
+    """A spinal-cage-like tube D 12 / 6 x 8 mm, diamond 0.6, skin 0.4 mm, 3 mm cells."""
+    plan = plan_fill(bodies.tube(12, 6, 8), "diamond", porosity=0.6, cell_size=3, skin=0.4)
+    result = build_fill(plan)
+    assert result.failures() == []
+    c = result.check
+    assert c.valid and c.solids == 1 and c.free_edges == 0
+    v, _ = estimate(result, lambda p, t: in_tube(p, 12, 6, 8, t), diamond, (12, 12, 8), 0.4)
+    assert c.volume == pytest.approx(v, rel=0.005)
