@@ -32,6 +32,7 @@ from tpms_cad import __version__  # noqa: E402
 
 CLI = [sys.executable, "-m", "tpms_cad.cli"]
 REPEATS = 3  # unit cells: the median of this many runs
+FILL_HEADING = "## Implant-shaped fills (tpms-cad fill)"
 
 # implant-shaped fills (issue 11): (label, fill arguments)
 FILLS = [
@@ -149,7 +150,8 @@ def main() -> None:
     ap.add_argument("--no-large", action="store_true", help="skip the 6x6x6 gyroid and I-WP")
     ap.add_argument("--no-tolerances", action="store_true", help="skip the tolerance table (G, D cells)")
     ap.add_argument("--no-fills", action="store_true", help="skip the implant-shaped fills")
-    ap.add_argument("--only-fills", action="store_true", help="only the fills (their table replaces the file's)")
+    ap.add_argument("--only-fills", action="store_true",
+                    help="only the fills: their table replaces the file's fill table, the rest is kept")
     ap.add_argument("--jobs", type=int, default=1, help="cases at a time (1: times are not shared with another case)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"))
     args = ap.parse_args()
@@ -186,8 +188,12 @@ def main() -> None:
     if tol_cases:
         lines += ["", "## Size and time against tolerance (unit cells)", ""]
         lines += _table(rows[len(main_cases):], True)
+    if args.only_fills and Path(args.out).exists():  # keep the file's other tables, replace the fills'
+        kept = Path(args.out).read_text().split(FILL_HEADING)[0].rstrip("\n").splitlines()
+        lines = kept + [f"Fills remade by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on "
+                        f"{datetime.now(timezone.utc):%Y-%m-%d}, {wall / 60:.0f} min."]
     if fill_rows:
-        lines += ["", "## Implant-shaped fills (tpms-cad fill)", "",
+        lines += ["", FILL_HEADING, "",
                   "Each row is `tpms-cad fill ... -o case.step` timed as above (the lattice build, the OCCT "
                   "booleans, the checks and the STEP write), then `tpms-cad mesh case.step` on the result "
                   "(gmsh, default size 0.1 x cell size; its time in brackets).", ""]

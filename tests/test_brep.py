@@ -7,6 +7,8 @@ scripts/mesh_grid.py builds and checks every 2x2x2 case of the grid
 at porosity 0.5-0.9 and tet-meshes it (docs/meshing.md).
 """
 
+import json
+
 import pytest
 from build123d import import_step
 
@@ -171,9 +173,15 @@ def test_the_cli_in_two_processes_writes_the_same_bytes(tmp_path):
     from helpers import run_cli, run_process
 
     args = ["unitcell", "--type", "P", "--porosity", "0.7", "--quiet", "-o"]
-    assert run_process(*args, tmp_path / "a.step").returncode == 0
+    # the process leaves by cli.run's os._exit: its stdout (a pipe here) and report must be whole
+    proc = run_process(*args, tmp_path / "a.step", "--report", tmp_path / "a.json")
+    assert proc.returncode == 0
+    assert proc.stdout.startswith("wrote ") and proc.stdout.rstrip().splitlines()[-1].startswith("  time ")
+    assert json.loads((tmp_path / "a.json").read_text())["valid"] is True
     assert run_cli(*args, tmp_path / "b.step").returncode == 0
     assert (tmp_path / "a.step").read_bytes() == (tmp_path / "b.step").read_bytes()
+    bad = run_process("unitcell", "--porosity", "2", "-o", tmp_path / "c.step")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and not (tmp_path / "c.step").exists()
 
 
 def test_chart_fits_fork_only_when_it_pays(monkeypatch):

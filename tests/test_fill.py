@@ -47,7 +47,7 @@ def estimate(result, inside, field, box_hi, skin, box_lo=(0.0, 0.0, 0.0)):
     lo = np.asarray(box_lo, float)
     p = lo + rng.random((POINTS, 3)) * (np.asarray(box_hi) - lo)
     spec = result.spec
-    corner = result.plan.corner if hasattr(result, "plan") else result.corner
+    corner = result.corner  # a FillPlan's or a FillMesh's
     q = (p - np.array(corner)) * (2 * np.pi / spec.cell_size)
     net = np.abs(field(q)) <= spec.level
     solid = inside(p, 0.0) & (net | ~inside(p, skin)) if skin else inside(p, 0.0) & net
@@ -82,18 +82,18 @@ def small_cylinder(request, tmp_path_factory):
     r = run_cli("fill", "--cylinder", 4, 3, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2,
                 "--skin", skin, "-o", out, "--json", "-q")
     assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
     plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2, skin=skin)
-    return skin, build_fill(plan), out, json.loads(r.stdout)
+    assert list(plan.corner) == rep["parameters"]["lattice_corner"]
+    return skin, plan, out, rep
 
 
 def test_filled_cylinder_is_one_valid_closed_solid(small_cylinder):
-    skin, result, out, rep = small_cylinder
-    assert rep["failures"] == [] and result.failures() == []
+    skin, plan, out, rep = small_cylinder
+    assert rep["failures"] == []
     assert rep["valid"] and rep["solids"] == 1 and rep["free_edges"] == 0
     assert rep["deviation_points"] > 1000 and rep["deviation_max_mm"] <= 2e-3
     assert rep["cut_faces"] > 0 and rep["cut_faces_off_surface"] == 0
-    # the CLI's file and this process's build are the same body
-    assert rep["volume_mm3"] == pytest.approx(result.check.volume, rel=1e-9)
     shape = occ_read_step(out)
     assert occ_valid(shape)
     # Not 1e-6 as for lattices: the booleans' new edges carry pcurves that OCCT's STEP reader
@@ -103,21 +103,21 @@ def test_filled_cylinder_is_one_valid_closed_solid(small_cylinder):
 
 
 def test_filled_cylinder_volume_matches_an_independent_estimate(small_cylinder):
-    skin, result, _, _ = small_cylinder
-    v, sigma = estimate(result, lambda p, t: in_cylinder(p, 4, 3, t), gyroid, (4, 4, 3), skin)
+    skin, plan, _, rep = small_cylinder
+    v, sigma = estimate(plan, lambda p, t: in_cylinder(p, 4, 3, t), gyroid, (4, 4, 3), skin)
     assert sigma / v < 0.002
-    assert result.check.volume == pytest.approx(v, rel=0.005)
+    assert rep["volume_mm3"] == pytest.approx(v, rel=0.005)
 
 
 def test_filled_cylinder_outer_surface_is_the_cylinder(small_cylinder):
-    skin, result, _, _ = small_cylinder
-    pts = cut_face_points(result.occ)
+    skin, plan, out, _ = small_cylinder
+    pts = cut_face_points(occ_read_step(out))
     outer = cylinder_distance(pts, 4, 3) <= 1e-2
     assert outer.sum() > 100
-    assert cylinder_distance(pts[outer], 4, 3).max() <= result.spec.tolerance
+    assert cylinder_distance(pts[outer], 4, 3).max() <= plan.spec.tolerance
     if skin:  # the rest lie on the skin's inner surface
         inner = cylinder_distance(pts[~outer] - skin, 4 - 2 * skin, 3 - 2 * skin)
-        assert inner.max() <= result.spec.tolerance
+        assert inner.max() <= plan.spec.tolerance
 
 
 def test_fill_api_takes_a_build123d_solid():
@@ -125,10 +125,12 @@ def test_fill_api_takes_a_build123d_solid():
 
     import tpms_cad
 
-    body = bd.Box(3, 3, 3, align=(bd.Align.MIN, bd.Align.MIN, bd.Align.MIN))
-    part = tpms_cad.fill(body, "primitive", porosity=0.7, cell_size=1.5)
+    body = bd.Box(2.8, 2.8, 2.8, align=(bd.Align.MIN, bd.Align.MIN, bd.Align.MIN))
+    part = tpms_cad.fill(body, "primitive", porosity=0.7, cell_size=1.5)  # 2 x 2 x 2 cells over it
     assert isinstance(part, bd.Solid) and part.is_valid
-    assert 0.2 * 27 < part.volume < 0.4 * 27  # about 30 % of the box is solid
+    plan = plan_fill(bodies.from_shape(body.wrapped, "box"), "primitive", porosity=0.7, cell_size=1.5)
+    v, _ = estimate(plan, in_box((0, 0, 0), (2.8,) * 3), primitive, (2.8,) * 3, 0.0)
+    assert part.volume == pytest.approx(v, rel=0.005)
 
 
 def test_face_limit_is_estimated_first():
@@ -138,8 +140,13 @@ def test_face_limit_is_estimated_first():
 
 @pytest.mark.parametrize("args, message", [
     (["--cylinder", "4", "3", "--cell-size", "5"], "--cell-size 5 mm is larger than the body cylinder D 4 x H 3 mm"),
-    (["--cylinder", "4", "3", "--cell-size", "2", "--skin", "1.5"], "--skin 1.5 mm is too thick for the body"),
-    (["--cylinder", "4", "3", "--skin", "-1"], "--skin must be 0 (none) or a positive thickness"),
+    (["--cylinder", "4", "3", "--cell-size", "2", "--skin", "1.5"],
+     "--skin must be 0 (none) or from 0.02 to 1.48 mm (10 x tolerance to half the thinnest part of the body "
+     "cylinder D 4 x H 3 mm, 3 mm, less 10 x tolerance), got 1.5"),
+    (["--cylinder", "4", "3", "--skin", "-1"], "--skin must be 0 (none) or from 0.01 to"),
+    (["--cylinder", "4", "3", "--origin", "1", "nan", "0"], "--origin takes three finite numbers"),
+    (["--cylinder", "4", "3", "--max-faces", "0"], "--max-faces must be a whole number of at least 1"),
+    (["--cylinder", "4", "3", "--resolution", "4", "-o", "x.stl"], "--resolution must be from 8 to 400"),
     (["--cylinder", "-4", "3"], "cylinder diameter must be a positive length"),
     (["--tube", "6", "8", "3"], "--tube: the inner diameter (8 mm) must be smaller than the outer (6 mm)"),
     (["--box", "3", "3", "3", "--cells", "2"], "fill sizes the lattice to the body; --cells is not used"),
@@ -147,7 +154,7 @@ def test_face_limit_is_estimated_first():
 ])
 def test_bad_fill_input_is_one_line_and_writes_nothing(args, message, tmp_path):
     out = tmp_path / "x.step"
-    r = run_cli("fill", *args, "-o", out, cwd=tmp_path)
+    r = run_cli("fill", *args, *([] if "-o" in args else ["-o", out]), cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert list(tmp_path.iterdir()) == []
@@ -180,23 +187,61 @@ def test_a_body_that_is_not_a_closed_solid_is_refused(tmp_path):
     assert not out.exists()
 
 
+def primitive(q):
+    return np.cos(q[:, 0]) + np.cos(q[:, 1]) + np.cos(q[:, 2])
+
+
+def in_box(lo, size):
+    lo, size = np.asarray(lo, float), np.asarray(size, float)
+    return lambda p, t: np.all((p >= lo + t) & (p <= lo + size - t), axis=1)
+
+
 def test_a_step_body_is_filled(tmp_path):
-    """A STEP solid from another tool (a build123d box written by OCCT), filled with a skin."""
+    """A STEP solid from another tool (a build123d box, away from the origin), with a skin:
+    its volume within 0.5 % of the estimate, and the box's own volumes exact."""
     import build123d as bd
 
+    lo, size = (5.0, -3.0, 1.7), (4.0, 4.0, 2.5)
     body = tmp_path / "block.step"
-    bd.export_step(bd.Box(4, 4, 2.5, align=(bd.Align.MIN, bd.Align.MIN, bd.Align.MIN)), str(body))
+    bd.export_step(bd.Pos(*lo) * bd.Box(*size, align=(bd.Align.MIN, bd.Align.MIN, bd.Align.MIN)), str(body))
     out = tmp_path / "block_filled.step"
     r = run_cli("fill", "--body", body, "--type", "primitive", "--cell-size", 2, "--skin", 0.3, "-o", out,
                 "--json", "-q")
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     assert rep["failures"] == [] and rep["solids"] == 1 and rep["free_edges"] == 0
-    # a box is its own exact estimate: skin band + lattice inside; here only bounds on it
     assert rep["body_volume_mm3"] == pytest.approx(40.0, rel=1e-9)
     assert rep["skin_volume_mm3"] == pytest.approx(40.0 - 3.4 * 3.4 * 1.9, rel=1e-6)
-    assert 0.25 < rep["lattice_porosity_in_body"] < 0.9
+    plan = plan_fill(bodies.from_step(body), "primitive", porosity=0.7, cell_size=2, skin=0.3)
+    assert list(plan.corner) == pytest.approx(rep["parameters"]["lattice_corner"])
+    hi = np.add(lo, size)
+    v, _ = estimate(plan, in_box(lo, size), primitive, hi, 0.3, lo)
+    assert rep["volume_mm3"] == pytest.approx(v, rel=0.005)
     assert occ_valid(occ_read_step(out))
+
+
+def test_origin_shifts_the_lattice_phase(tmp_path):
+    """--origin puts a cell corner there (a far-away corner of the same lattice gives the same
+    body): the mesh's lattice vertices lie on the level surfaces of the lattice placed there."""
+    import trimesh
+
+    level = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2, stl_resolution=48).spec.level
+    volumes = []
+    for origin in ((0.3, 0.2, 0.1), (200.3, -99.8, 40.1)):
+        out = tmp_path / "shifted.stl"
+        r = run_cli("fill", "--cylinder", 4, 3, "--cell-size", 2, "--origin", *origin, "-o", out, "--json", "-q")
+        assert r.returncode == 0, r.stderr
+        volumes.append(json.loads(r.stdout)["volume_mm3"])
+        v = trimesh.load_mesh(out).vertices
+        inner = v[in_cylinder(v, 4, 3, 0.05)]  # away from the cut: lattice vertices only
+        assert len(inner) > 1000
+
+        def off_level(corner):
+            return np.abs(np.abs(gyroid((inner - np.array(corner)) * np.pi)) - level).max()
+
+        assert off_level((0.3, 0.2, 0.1)) < 1e-6
+        assert off_level((0.8, 0.2, 0.1)) > 0.1  # a quarter-cell off: the check can fail
+    assert volumes[1] == pytest.approx(volumes[0], rel=1e-6)
 
 
 @pytest.mark.parametrize("skin", [0.0, 0.4])
@@ -223,7 +268,7 @@ def test_an_stl_body_fills_to_stl(tmp_path):
     sphere.export(body)
     out = tmp_path / "filled.stl"
     r = run_cli("fill", "--body", body, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2, "-o", out,
-                "--json", "-q")
+                "--resolution", 32, "--json", "-q")
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     assert rep["watertight"] and rep["bodies"] == 1 and rep["failures"] == []
@@ -233,14 +278,14 @@ def test_an_stl_body_fills_to_stl(tmp_path):
 
     class Result:  # what estimate() reads
         spec = plan_fill(bodies.from_mesh(sphere, "sphere"), "gyroid", porosity=0.7, cell_size=2,
-                         stl_resolution=48).spec
+                         stl_resolution=32).spec
 
     Result.corner = corner
     v, _ = estimate(Result, lambda p, t: np.linalg.norm(p, axis=1) <= 4.0, gyroid, (4, 4, 4), 0.0, (-4, -4, -4))
     assert rep["volume_mm3"] == pytest.approx(v, rel=0.01)
     step = tmp_path / "filled.step"
     r = run_cli("fill", "--body", body, "--cell-size", 2, "-o", step)
-    assert r.returncode == 2 and "is a triangle mesh: it is filled as STL" in r.stderr
+    assert r.returncode == 2 and "is a triangle mesh, which is filled as STL" in r.stderr
     assert not step.exists()
 
 
@@ -253,7 +298,7 @@ def test_the_issues_cylinder(skin):
     assert result.failures() == []
     c = result.check
     assert c.valid and c.solids == 1 and c.free_edges == 0
-    v, _ = estimate(result, lambda p, t: in_cylinder(p, 10, 5, t), gyroid, (10, 10, 5), skin)
+    v, _ = estimate(result.plan, lambda p, t: in_cylinder(p, 10, 5, t), gyroid, (10, 10, 5), skin)
     assert c.volume == pytest.approx(v, rel=0.005)
     pts = cut_face_points(result.occ)
     outer = cylinder_distance(pts, 10, 5) <= 1e-2
@@ -268,5 +313,5 @@ def test_the_issues_tube(tmp_path):
     assert result.failures() == []
     c = result.check
     assert c.valid and c.solids == 1 and c.free_edges == 0
-    v, _ = estimate(result, lambda p, t: in_tube(p, 12, 6, 8, t), diamond, (12, 12, 8), 0.4)
+    v, _ = estimate(result.plan, lambda p, t: in_tube(p, 12, 6, 8, t), diamond, (12, 12, 8), 0.4)
     assert c.volume == pytest.approx(v, rel=0.005)

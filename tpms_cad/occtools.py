@@ -1,5 +1,5 @@
 """Reading OCC shapes as Python data: faces and solids in explorer order, a meshed face's
-triangulation as arrays, the largest tolerance. The check (analysis.verify), the renders (io.preview) and the STEP
+triangulation as arrays, the largest tolerance; and running a boolean on lists of shapes. The check (analysis.verify), the renders (io.preview) and the STEP
 writer (io.step) all need them."""
 
 from __future__ import annotations
@@ -30,6 +30,30 @@ def solids(shape: TopoDS_Shape) -> list[TopoDS_Solid]:
         out.append(TopoDS.Solid(exp.Current()))
         exp.Next()
     return out
+
+
+def run_boolean(op, arguments: list[TopoDS_Shape], tools: list[TopoDS_Shape], what: str,
+                fuzzy: float = 0.0, parallel: bool = False) -> TopoDS_Shape:
+    """An OCCT boolean (a BRepAlgoAPI_Common / Fuse / Cut) on lists of shapes, built with
+    OCP 8's list arguments; a ValidationError naming `what` if OCCT gives no result."""
+    from OCP.collections import List_TopoDS_Shape
+
+    from .errors import ValidationError
+
+    args, tls = List_TopoDS_Shape(), List_TopoDS_Shape()
+    for shape in arguments:
+        args.Append(shape)
+    for shape in tools:
+        tls.Append(shape)
+    op.SetArguments(args)
+    op.SetTools(tls)
+    op.SetRunParallel(parallel)
+    if fuzzy:
+        op.SetFuzzyValue(fuzzy)
+    op.Build()
+    if not op.IsDone():
+        raise ValidationError(f"OCCT's boolean failed while {what}")
+    return op.Shape()
 
 
 def triangulation(face: TopoDS_Face):

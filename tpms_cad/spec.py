@@ -221,11 +221,16 @@ def make_spec(
 
 
 def check_plates(value: float, tolerance: float, cell_size: float) -> float:
-    """Plate thickness in mm: 0 (none), or from 10 x the tolerance (thinner is below what the
-    fits resolve) to MAX_PLATES x the cell size."""
-    v = _finite_number("plates", value)
-    lo, hi = 10.0 * tolerance, MAX_PLATES * cell_size
-    if v != 0.0 and not lo <= v <= hi:
-        raise InputError(f"plates must be 0 (none) or from {lo:g} to {hi:g} mm (10 x tolerance to "
-                         f"{MAX_PLATES:g} x cell size), got {v:g}", param="plates")
+    """Plate thickness in mm: 0 (none), or from 10 x the tolerance to MAX_PLATES x the cell size."""
+    return check_wall("plates", value, tolerance, MAX_PLATES * cell_size, f"{MAX_PLATES:g} x cell size")
+
+
+def check_wall(name: str, value: float, tolerance: float, upper: float, upper_is: str) -> float:
+    """A solid wall's thickness in mm (plates, a skin): 0 for none, else from 10 x the tolerance
+    (thinner is below what the fits resolve) to `upper` (what `upper_is` says it is)."""
+    v = _finite_number(name, value)
+    lo = 10.0 * tolerance
+    if v != 0.0 and not lo <= v <= upper:
+        raise InputError(f"{name} must be 0 (none) or from {lo:g} to {upper:.4g} mm (10 x tolerance to "
+                         f"{upper_is}), got {v:g}", param=name)
     return v

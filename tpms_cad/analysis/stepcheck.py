@@ -143,7 +143,7 @@ def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:
             what = "lattice box" if not spec.plates else "lattice box with its plates"
             return (f"bounding box {name} {lo:.6g}..{hi:.6g} mm is not the {what} "
                     f"{want[0][axis]:.6g}..{want[1][axis]:.6g} mm (check --cell-size and --cells"
-                    f"{' and --plates' if spec.plates or axis == 2 else ''})")
+                    f"{' and --plates' if axis == 2 else ''})")
     return None
 
 

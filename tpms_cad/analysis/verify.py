@@ -221,9 +221,10 @@ def bounding_box(shape, deflection: float) -> Box:
 
 
 def judge(check: BrepCheck, tolerance: float, box_volume: float, volume_fraction: float,
-          max_fraction_error: float = 0.002, extra_volume: float = 0.0) -> list[str]:
+          max_fraction_error: float = 0.002, extra_volume: float = 0.0, slivers: bool = True) -> list[str]:
     """What failed (empty when the body is good): the product's own acceptance rules.
-    extra_volume: solid that is not lattice (plates), left out of the volume fraction."""
+    extra_volume: solid that is not lattice (plates), left out of the volume fraction;
+    slivers: fail a face smaller than tolerance^2."""
     out = []
     if not check.valid:
         out.append("BRepCheck invalid")
@@ -241,7 +242,7 @@ def judge(check: BrepCheck, tolerance: float, box_volume: float, volume_fraction
         out.append(f"deviation {check.deviation_max:.3g} mm > tolerance {tolerance:.3g} mm")
     if check.max_edge_tolerance > tolerance:
         out.append(f"edge tolerance {check.max_edge_tolerance:.3g} mm > tolerance {tolerance:.3g} mm")
-    if check.smallest_face_area < tolerance ** 2:
+    if slivers and check.smallest_face_area < tolerance ** 2:
         out.append(f"sliver face: smallest face area {check.smallest_face_area:.3g} mm^2 "
                    f"< tolerance^2 = {tolerance ** 2:.3g} mm^2")
     return out

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Fuse
 from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
-from OCP.collections import List_TopoDS_Shape
 from OCP.gp import gp_Pnt
 from OCP.TopoDS import TopoDS_Shape
 
 from ..errors import ValidationError
-from ..occtools import solids
+from ..occtools import run_boolean, solids
 
 
 def plate_boxes(size: tuple[float, float, float], thickness: float) -> list[TopoDS_Shape]:
@@ -30,17 +29,8 @@ def plate_boxes(size: tuple[float, float, float], thickness: float) -> list[Topo
 
 def add_plates(lattice: TopoDS_Shape, size: tuple[float, float, float], thickness: float) -> TopoDS_Shape:
     """The lattice fused with its two plates: one solid, or ValidationError saying why not."""
-    arguments, tools = List_TopoDS_Shape(), List_TopoDS_Shape()
-    arguments.Append(lattice)
-    for plate in plate_boxes(size, thickness):
-        tools.Append(plate)
-    fuse = BRepAlgoAPI_Fuse()
-    fuse.SetArguments(arguments)
-    fuse.SetTools(tools)
-    fuse.Build()
-    if not fuse.IsDone():
-        raise ValidationError("fusing the plates to the lattice failed (OCCT's boolean gave no result)")
-    pieces = solids(fuse.Shape())
+    fused = run_boolean(BRepAlgoAPI_Fuse(), [lattice], plate_boxes(size, thickness), "fusing the plates")
+    pieces = solids(fused)
     if len(pieces) != 1:
         raise ValidationError(f"fusing the plates to the lattice gave {len(pieces)} solids, not one "
                               "(a lattice that does not reach its top and bottom faces?)")

@@ -90,7 +90,7 @@ def run() -> None:
     code = main()
     if any(t is not threading.main_thread() and t.is_alive() and not t.daemon for t in threading.enumerate()):
         sys.exit(code)
-    atexit._run_exitfuncs()
+    atexit._run_exitfuncs()  # CPython's own exit handlers (multiprocessing, weakref finalizers, ...)
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
@@ -98,6 +98,12 @@ def run() -> None:
             code = code or 141
         except (OSError, ValueError, AttributeError):
             pass
+    try:  # and what C libraries (OCCT, gmsh) left in their stdio buffers
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
     os._exit(code)
 
 

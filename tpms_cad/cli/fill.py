@@ -7,6 +7,7 @@ import json
 
 from ..errors import InputError
 from ..io.files import check_outputs
+from .make import print_mesh
 from .options import DEFAULT_POROSITY, DEFAULT_TYPE, progress_for
 
 
@@ -107,14 +108,18 @@ def cmd_fill(args: argparse.Namespace) -> int:
           + (f", skin {plan.skin:g} mm" if plan.skin else ""))
     print(f"  volume {report['volume_mm3']:.6g} mm^3: porosity inside the body {report['porosity_in_body']:.4f}"
           + (f" (lattice alone {report['lattice_porosity_in_body']:.4f})" if plan.skin else ""))
+    deviation = report["deviation_max_mm"]
     print(f"  valid: {report['valid']}, free edges: {report['free_edges']}; max deviation "
-          f"{report['deviation_max_mm']:.2e} mm (tolerance {spec.tolerance:.2e}); {report['cut_faces']} cut faces, "
+          + ("- (no lattice face)" if deviation is None else f"{deviation:.2e} mm") +
+          f" (tolerance {spec.tolerance:.2e}); {report['cut_faces']} cut faces, "
           f"{report['cut_faces_off_surface']} off the body's surface")
     if report["dropped_pieces"]:
         print(f"  note: dropped {report['dropped_pieces']} floating piece(s) of together "
               f"{report['dropped_piece_volume_mm3']:.3g} mm^3")
-    if report.get("flagged"):
-        print(f"  FLAGGED: written with --force although it failed: {', '.join(report['flagged'])}")
+    if report["failures"]:
+        print(f"  FLAGGED: written with --force although it failed: {'; '.join(report['failures'])}")
+    if "mesh" in report:
+        print_mesh(report["mesh"])
     seconds = report["seconds"]
     print(f"  time {seconds['total']:.1f} s (lattice {seconds['lattice']:.1f}, booleans {seconds['booleans']:.1f}, "
           f"checks {seconds['verify']:.1f})")

@@ -99,7 +99,8 @@ def cmd_check(args: argparse.Namespace) -> int:
     progress = progress_for(args)
     spec = spec_for_file(args.file, type=args.type, equation=args.equation, network=args.network,
                          porosity=args.porosity, level=args.level, cell_size=args.cell_size,
-                         cells=tuple(args.cells) if args.cells else None, tolerance=args.tolerance)
+                         cells=tuple(args.cells) if args.cells else None, tolerance=args.tolerance,
+                         plates=args.plates)
     progress.step(f"reading {args.file} and checking it against a {spec.network} {spec.surface.name}")
     result = check_step(args.file, spec, args.max_fraction_error)
     rep = result.report()

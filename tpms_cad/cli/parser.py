@@ -91,6 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(network=None, cell_size=None)
     p.add_argument("--tolerance", type=float, default=None,
                    help="allowed deviation in mm (default: the header's, else 0.001 x cell size)")
+    p.add_argument("--plates", type=float, default=None, metavar="T",
+                   help="the file is a lattice with plates T mm thick on its bottom and top (default: "
+                   "from a tpms-cad header, else none)")
     p.add_argument("--max-fraction-error", type=float, default=0.002,
                    help="allowed |volume fraction - target| (default 0.002)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")

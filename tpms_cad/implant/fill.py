@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from OCP.BRepClass3d import BRepClass3d_SolidClassifier
@@ -22,14 +22,14 @@ from OCP.GeomAbs import GeomAbs_BSplineSurface
 from OCP.gp import gp_Pnt
 from OCP.TopAbs import TopAbs_ON
 
-from ..analysis.verify import BrepCheck, check_brep, level_set_distance, volume
+from ..analysis.verify import BrepCheck, check_brep, judge, level_set_distance, volume
 from ..api import BrepResult, build_brep
 from ..errors import InputError, ValidationError
 from ..occtools import faces, solids, triangulation
 from ..progress import Progress
-from ..spec import LatticeSpec, make_spec
+from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
 from .bodies import Body, moved
-from .cut import FUZZY_SHARE, SKIN_OVERLAP, common, cut, fuse
+from .cut import FUZZY_SHARE, common, cut
 
 MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (booleans' time, memory)
 # Without a skin the body's surface must stay this far (x cell size) inside the lattice's box:
@@ -37,6 +37,8 @@ MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (
 # common with nothing at all. (With a skin the lattice is cut by the skin's inside, which
 # keeps clear of the box by three quarters of the skin.)
 CUT_MARGIN = 0.02
+FILL_FRACTION_ERROR = 0.02  # |lattice volume fraction inside the body - target| a fill may have
+RETRY_SHIFTS = ((0.137, 0.071, 0.053), (0.291, 0.183, 0.117))  # x cell size: placements after a lost lattice
 
 
 @dataclass
@@ -48,6 +50,7 @@ class FillPlan:
     corner: tuple[float, float, float]  # where the lattice's box starts (a cell corner)
     skin: float
     faces_estimate: int
+    origin_given: bool = False  # the user placed the lattice (no shifted retries)
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
@@ -68,55 +71,63 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
     if cell_size > extent.min():
         raise InputError(f"cell_size {cell_size:g} mm is larger than the body {body.name} (its smallest extent "
                          f"is {extent.min():.4g} mm): a cell size up to {extent.min():.4g} mm", param="cell_size")
-    skin = float(skin)
-    if not math.isfinite(skin) or skin < 0:
-        raise InputError(f"skin must be 0 (none) or a positive thickness in mm, got {skin!r}", param="skin")
-    if skin and skin < 10 * cell.tolerance:
-        raise InputError(f"skin must be 0 (none) or at least {10 * cell.tolerance:g} mm (10 x tolerance), "
-                         f"got {skin:g}", param="skin")
-    if skin and 2 * skin >= min(body.smallest, extent.min()):
-        thin = min(body.smallest, extent.min())
-        raise InputError(f"skin {skin:g} mm is too thick for the body {body.name}: its thinnest part is "
-                         f"{thin:.4g} mm, so the skin must be under {thin / 2:.4g} mm", param="skin")
-    first, last = _cell_range(lo, hi, cell_size, origin, margin=0.0 if skin else CUT_MARGIN * cell_size)
-    cells = tuple(int(n) for n in last - first)
-    spec = make_spec(type, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                     tolerance=tolerance, equation=equation, cells=cells)
-    if stl_resolution is not None:
+    thinnest = min(body.smallest, extent.min())  # a STEP body's walls are not measured: its box is
+    skin = check_wall("skin", skin, cell.tolerance, thinnest / 2 - 10 * cell.tolerance,
+                      f"half the thinnest part of the body {body.name}, {thinnest:.4g} mm, less 10 x tolerance")
+    if isinstance(max_faces, bool) or not isinstance(max_faces, int) or max_faces < 1:
+        raise InputError(f"max_faces must be a whole number of at least 1, got {max_faces!r}", param="max_faces")
+    corner, cells = lattice_box(lo, hi, cell_size, origin, margin=0.0 if skin else CUT_MARGIN * cell_size)
+    if stl_resolution is not None:  # the cell count is the B-rep's business; the grid is the mesh's
         from ..mesh.capped import check_resolution
         from .implicit import check_grid
 
         check_grid(lo, hi, cell_size / check_resolution(stl_resolution), stl_resolution)
-        estimate = 0
-    elif body.shape is None:
-        raise InputError(f"{body.name} is a triangle mesh: it is filled as STL (-o part.stl); a B-rep "
-                         "(STEP) needs a B-rep body", param="body")
-    else:
-        per_cell = len(build_skeleton(spec).charts) + 6
-        estimate = per_cell * math.prod(cells)
+        return FillPlan(body, cell, corner, skin, 0, origin is not None)
+    if body.shape is None:
+        raise InputError(f"{body.name} is a triangle mesh, which is filled as STL (tpms-cad fill -o part.stl, or "
+                         "tpms_cad.implant.implicit.fill_mesh); a B-rep fill needs a B-rep body", param="body")
+    if max(cells) > MAX_CELLS:
+        raise InputError(f"filling {body.name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
+                         f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
+                         param="cell_size")
+    spec = make_spec(type, porosity=porosity, level=level, network=network, cell_size=cell_size,
+                     tolerance=tolerance, equation=equation, cells=cells)
+    per_cell = len(build_skeleton(spec).charts) + 6
+    estimate = per_cell * math.prod(cells)
     if estimate > max_faces:
         raise InputError(f"filling {body.name} with {spec.cells_label} cells of {cell_size:g} mm needs about "
                          f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
                          "bigger cells, or STL output (-o part.stl)", param="cell_size")
-    corner = tuple(float(v) for v in first * cell_size + (0.0 if origin is None else np.asarray(origin, float)))
-    return FillPlan(body, spec, corner, skin, estimate)  # type: ignore[arg-type]
+    return FillPlan(body, spec, corner, skin, estimate, origin is not None)
 
 
-def _cell_range(lo: np.ndarray, hi: np.ndarray, cell_size: float, origin, margin: float):
-    """First and last cell index per axis of the lattice covering [lo, hi] with `margin` to
-    spare. Cell indices count from `origin` (a cell corner); without one the lattice is
-    centred on the box (so a body is not flush with a box side just by being N cells wide).
-    Returns index arrays; the corner for origin None is first * cell_size."""
+def lattice_box(lo: np.ndarray, hi: np.ndarray, cell_size: float, origin, margin: float
+                ) -> tuple[tuple[float, float, float], tuple[int, int, int]]:
+    """The lattice's corner and cell counts covering [lo, hi] with `margin` to spare. Cells
+    start at `origin` (a cell corner; taken modulo the cell size, so a far-away origin loses
+    no precision); without one the lattice is centred on the box (so a body is not flush with
+    a box side just by being N cells wide)."""
     if origin is None:
-        n = np.ceil((hi - lo + 2 * margin) / cell_size - 1e-9)
-        start = (lo + hi) / 2 - n * cell_size / 2
-        return start / cell_size, start / cell_size + n
-    o = np.array([float(v) for v in origin])
-    if o.shape != (3,) or not np.all(np.isfinite(o)):
-        raise InputError(f"origin takes three finite numbers (x y z in mm), got {origin!r}", param="origin")
-    first = np.floor((lo - margin - o) / cell_size + 1e-9)
-    last = np.ceil((hi + margin - o) / cell_size - 1e-9)
-    return first, last
+        n = np.ceil((hi - lo + 2 * margin) / cell_size - 1e-9).astype(int)
+        corner = (lo + hi) / 2 - n * cell_size / 2
+    else:
+        o = _point("origin", origin)
+        o = lo + np.mod(o - lo, cell_size)  # the same lattice: a cell corner within one cell of lo
+        first = np.floor((lo - margin - o) / cell_size + 1e-9)
+        last = np.ceil((hi + margin - o) / cell_size - 1e-9)
+        n = np.rint(last - first).astype(int)
+        corner = o + first * cell_size
+    return tuple(float(v) for v in corner), tuple(int(v) for v in np.maximum(n, 1))  # type: ignore[return-value]
+
+
+def _point(name: str, value) -> np.ndarray:
+    try:
+        values = [float(v) for v in value]
+    except (TypeError, ValueError):
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise InputError(f"{name} takes three finite numbers (x y z in mm), got {value!r}", param=name)
+    return np.array(values)
 
 
 @dataclass
@@ -137,21 +148,21 @@ class FillResult(BrepResult):
         return self.check.volume / self.body_volume
 
     def failures(self) -> list[str]:
-        c, tol = self.check, self.spec.tolerance
-        out = []
-        if not c.valid:
-            out.append("BRepCheck invalid")
-        if c.solids != 1:
-            out.append(f"{c.solids} solids, not one")
-        if c.free_edges:
-            out.append(f"{c.free_edges} free edges")
-        if c.volume <= 0:
-            out.append("non-positive volume")
-        if c.deviation_max is not None and c.deviation_max > tol:
-            out.append(f"deviation {c.deviation_max:.3g} mm > tolerance {tol:.3g} mm")
+        """A lattice's acceptance rules (verify.judge: validity, free edges, deviation, edge
+        tolerance), with the volume fraction taken inside the skin's inside (the body without a
+        skin) and allowed FILL_FRACTION_ERROR: a finite body's cut moves it a little (0.002 on a
+        cylinder D 4 mm), a boolean that lost a piece (14 % in the first trial) a lot. Plus: one
+        solid, and every cut face on the body's surface. Not the sliver rule: where the body's
+        surface just clips a sheet the cut leaves a face below tolerance^2 (5e-6 mm^2 on the
+        diamond tube), which is the body's shape there, not a fault; smallest_face_area reports it."""
+        core = self.body_volume - self.skin_volume
+        out = judge(self.check, self.spec.tolerance, core, self.spec.volume_fraction, FILL_FRACTION_ERROR,
+                    extra_volume=self.skin_volume, slivers=False)
+        if self.check.solids > 1:
+            out.append(f"{self.check.solids} solids, not one")
         if self.cut_faces_off:
             out.append(f"{self.cut_faces_off} cut face(s) leave the body's surface by more than the tolerance "
-                       f"{tol:.3g} mm")
+                       f"{self.spec.tolerance:.3g} mm")
         return out
 
     def header_parameters(self) -> dict:
@@ -238,49 +249,90 @@ def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, in
     return check, cut_faces, cut_off
 
 
-def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = False) -> FillResult:
-    """The lattice B-rep, moved and cut to the body (with the skin fused over it), measured."""
-    progress = progress or Progress.quiet()
-    spec, body, t = plan.spec, plan.body, plan.skin
-    times: dict[str, float] = {}
-    t0 = time.perf_counter()
-    lattice = build_brep(spec, progress=progress)
-    failed = lattice.failures()
-    if failed and not force:
-        raise ValidationError(f"the covering lattice failed its checks ({'; '.join(failed)})")
-    times["lattice"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    placed = moved(lattice.occ, plan.corner)
-    fuzzy = FUZZY_SHARE * spec.tolerance
+def _cut(placed, body: Body, t: float, fuzzy: float, progress: Progress) -> tuple:
+    """(result, skin volume, the surfaces cut faces lie on, the lattice's share of the region it fills).
+
+    No skin: lattice ∩ body. A skin: body − (inset − lattice), i.e. the body hollowed by the
+    pores of the lattice inside the skin's inset: the inset and the body never touch (t apart),
+    so no two operands share a face, and the second cut meets nothing but whole faces."""
     if not t:
-        progress.step(f"cutting {spec.cells_label} cells to the body (OCCT boolean)")
+        progress.step("cutting the lattice to the body (OCCT boolean)")
         result = common(placed, body.shape, "cutting the lattice to the body", fuzzy)
-        skin_volume, boundaries = 0.0, [body.shape]
+        return result, 0.0, [body.shape], volume(result) / volume(body.shape)
+    inner = body.inset(t)
+    progress.step("cutting the lattice out of the skin's inside (OCCT boolean)")
+    pores = cut(inner, placed, "cutting the lattice out of the skin's inside", fuzzy)
+    inner_volume = volume(inner)
+    progress.step("hollowing the body by the pores")
+    result = cut(body.shape, pores, "hollowing the body by the pores", fuzzy)
+    return result, volume(body.shape) - inner_volume, [body.shape, inner], 1.0 - volume(pores) / inner_volume
+
+
+def _placements(plan: FillPlan):
+    """(corner, spec) to try: the plan's, then (default origin only) the lattice shifted by
+    RETRY_SHIFTS with its cells recounted to cover the body again."""
+    yield plan.corner, plan.spec
+    if plan.origin_given:
+        return
+    lo, hi = plan.body.bounds()
+    L = plan.spec.cell_size
+    for shift in RETRY_SHIFTS:
+        corner, cells = lattice_box(lo, hi, L, np.array(plan.corner) + L * np.array(shift),
+                                    0.0 if plan.skin else CUT_MARGIN * L)
+        yield corner, replace(plan.spec, cells=cells)
+
+
+def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = False) -> FillResult:
+    """The lattice B-rep, moved and cut to the body (hollowing it with a skin), measured.
+
+    OCCT's booleans sometimes lose the lattice (a cylinder of radius 5.6 mm round a diamond
+    lattice of 3 mm cells: an empty common, and an empty cut, whatever the fuzzy value or
+    seam), so each result's lattice share is compared with the target first; one off by more
+    than FILL_FRACTION_ERROR is tried again with the lattice shifted (default origin only),
+    and the shift is reported."""
+    progress = progress or Progress.quiet()
+    body, t = plan.body, plan.skin
+    times: dict[str, float] = {}
+    notes: list[str] = []
+    t0 = time.perf_counter()
+    built: dict[tuple, BrepResult] = {}
+    for attempt, (corner, spec) in enumerate(_placements(plan)):
+        t1 = time.perf_counter()
+        if spec.cells not in built:
+            built[spec.cells] = build_brep(spec, progress=progress)
+        lattice = built[spec.cells]
+        failed = lattice.failures()
+        if failed and not force:
+            raise ValidationError(f"the covering lattice failed its checks ({'; '.join(failed)})")
+        times["lattice"] = times.get("lattice", 0.0) + time.perf_counter() - t1
+        t1 = time.perf_counter()
+        result, skin_volume, boundaries, share = _cut(moved(lattice.occ, corner), body, t,
+                                                      FUZZY_SHARE * spec.tolerance, progress)
+        times["booleans"] = times.get("booleans", 0.0) + time.perf_counter() - t1
+        if abs(share - spec.volume_fraction) <= FILL_FRACTION_ERROR and solids(result):
+            break
+        notes.append(f"OCCT's boolean gave a lattice share of {share:.4f} (target {spec.volume_fraction:.4f}) "
+                     f"with the lattice's corner at {tuple(round(c, 6) for c in corner)}")
     else:
-        progress.step("the skin: the body less its inward offset")
-        inner = body.inset(t)
-        skin = cut(body.shape, inner, "making the skin", fuzzy)
-        skin_volume = volume(skin)
-        progress.step(f"cutting {spec.cells_label} cells to the skin's inside, grown into the skin")
-        core = common(placed, body.inset((1.0 - SKIN_OVERLAP) * t), "cutting the lattice to the skin's inside", fuzzy)
-        progress.step("fusing the skin")
-        result = fuse(core, skin, "fusing the skin", fuzzy)
-        boundaries = [body.shape, inner]
-    times["booleans"] = time.perf_counter() - t1
+        raise ValidationError(f"OCCT's booleans lost the lattice in every placement tried ({'; '.join(notes)}); "
+                              + ("another --origin may avoid it, or STL output" if plan.origin_given else
+                                 "STL output (-o part.stl) does not use them"))
+    if attempt:
+        notes[-1] += f"; the lattice was shifted to a corner at {tuple(round(c, 6) for c in corner)}"
     pieces = solids(result)
-    if not pieces:
-        raise InputError(f"the lattice does not reach into the body {body.name}: nothing is left after the cut "
-                         "(a smaller cell size, or move the lattice with origin)", param="body")
     volumes = [volume(p) for p in pieces]
     keep = int(np.argmax(volumes))
     dropped = [v for i, v in enumerate(volumes) if i != keep]
     shape = pieces[keep]
     t2 = time.perf_counter()
     progress.step("checking validity, deviation and the cut faces")
-    check, cut_faces, cut_off = measure(shape, plan, boundaries)
+    placed_plan = replace(plan, spec=spec, corner=corner)
+    check, cut_faces, cut_off = measure(shape, placed_plan, boundaries)
+    check.notes.extend(notes)
     times["verify"] = time.perf_counter() - t2
     times["total"] = time.perf_counter() - t0
     return FillResult(spec, shape, check, stage_seconds=times, boxes_per_cell=lattice.boxes_per_cell,
                       max_poles=lattice.max_poles, fit_attempts=lattice.fit_attempts, fit_share=lattice.fit_share,
-                      plan=plan, body_volume=volume(body.shape), skin_volume=skin_volume, dropped_pieces=dropped,
-                      cut_faces=cut_faces, cut_faces_off=cut_off, lattice_report=lattice.report())
+                      plan=placed_plan, body_volume=volume(body.shape), skin_volume=skin_volume,
+                      dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off,
+                      lattice_report=lattice.report())

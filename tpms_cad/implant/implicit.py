@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import trimesh
@@ -40,7 +41,12 @@ class FillMesh:
     body_volume: float
     dropped_pieces: list[float] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
-    bodies: int = 1  # outward surface parts (a cavity's surface belongs to its body)
+
+    @cached_property
+    def bodies(self) -> int:
+        """Bodies in the mesh: its outward surface parts (a cavity's surface, of negative
+        volume, belongs to the body around it)."""
+        return sum(1 for part in self.mesh.split(only_watertight=False) if part.volume > 0)
 
     def failures(self) -> list[str]:
         m = self.mesh
@@ -62,6 +68,15 @@ class FillMesh:
                 "winding_consistent": bool(m.is_winding_consistent), "bodies": self.bodies,
                 "dropped_pieces": len(self.dropped_pieces), "dropped_piece_volume_mm3": sum(self.dropped_pieces),
                 "seconds": dict(self.seconds), "failures": self.failures()}
+
+
+def network_distance(spec, points: np.ndarray) -> np.ndarray:
+    """The network's signed field over its gradient's length: a first-order distance (mm),
+    < 0 inside, on the same scale as the body's distance."""
+    L = spec.cell_size
+    f = spec.surface.field(points, L)
+    g = np.linalg.norm(spec.surface.field_gradient(points, L), axis=1)
+    return spec.network.signed(f, spec.level) / np.maximum(g, 1e-3 * np.pi / L)
 
 
 def grid_axes(lo: np.ndarray, hi: np.ndarray, h: float) -> list[np.ndarray]:
@@ -113,14 +128,11 @@ def mesh_distance(mesh: trimesh.Trimesh, axes: list[np.ndarray]) -> np.ndarray:
     ax, ay, az = axes
     h = float(ax[1] - ax[0])
     column, z = column_crossings(mesh, ax, ay)
-    order = np.lexsort((z, column))
-    column, z = column[order], z[order]
-    inside = np.zeros((len(ax), len(ay), len(az)), bool)
-    starts = np.searchsorted(column, np.arange(len(ax) * len(ay)))
-    ends = np.searchsorted(column, np.arange(len(ax) * len(ay)), side="right")
-    for col in np.nonzero(ends > starts)[0]:
-        crossed = np.searchsorted(z[starts[col]:ends[col]], az)  # crossings below each sample
-        inside[col // len(ay), col % len(ay)] = crossed % 2 == 1
+    # each crossing flips inside/outside for every sample above it: count the crossings below
+    # each sample as a running sum of the crossings binned between samples
+    flips = np.zeros((len(ax) * len(ay), len(az) + 1), np.int32)
+    np.add.at(flips, (column, np.searchsorted(az, z)), 1)
+    inside = (np.cumsum(flips[:, :-1], axis=1) % 2 == 1).reshape(len(ax), len(ay), len(az))
     outside_d = ndimage.distance_transform_edt(~inside)
     inside_d = ndimage.distance_transform_edt(inside)
     return h * np.where(inside, 0.5 - inside_d, outside_d - 0.5)
@@ -136,27 +148,11 @@ def _body_distance(body: Body, axes: list[np.ndarray]) -> np.ndarray:
 
 
 def _triangulated(body: Body) -> trimesh.Trimesh:
-    """A STEP body as a fine triangle mesh (its B-rep triangulated by OCCT)."""
-    from OCP.BRepMesh import BRepMesh_IncrementalMesh
-    from OCP.TopAbs import TopAbs_REVERSED
-
-    from ..occtools import faces, triangles, triangulation
+    """A STEP body as a fine triangle mesh (its B-rep triangulated by OCCT), vertices merged."""
+    from ..io.preview import shape_mesh
 
     lo, hi = body.bounds()
-    BRepMesh_IncrementalMesh(body.shape, 1e-3 * float(np.max(hi - lo)), False, 0.1, False)
-    verts, tris, offset = [], [], 0
-    for face in faces(body.shape):
-        meshed = triangulation(face)
-        if meshed is None:
-            continue
-        nodes, tri, _ = meshed
-        corners = triangles(tri)
-        if face.Orientation() == TopAbs_REVERSED:
-            corners = corners[:, ::-1]
-        verts.append(nodes)
-        tris.append(corners + offset)
-        offset += len(nodes)
-    mesh = trimesh.Trimesh(np.concatenate(verts), np.concatenate(tris), process=True)
+    mesh = shape_mesh(body.shape, 1e-3 * float(np.max(hi - lo)))
     mesh.merge_vertices()
     return mesh
 
@@ -177,21 +173,17 @@ def fill_mesh(body: Body, spec, corner: tuple[float, float, float], skin: float,
     t1 = time.perf_counter()
     shifted = [a - c for a, c in zip(axes, corner)]
     phi = np.empty_like(d_body)
-    L, surface = spec.cell_size, spec.surface
     with progress.bar("sampling the lattice", total=len(axes[0])) as bar:
         for i, x in enumerate(shifted[0]):
             pts = np.stack(np.broadcast_arrays(x, shifted[1][:, None], shifted[2][None, :]), axis=-1)
-            f = surface.field(pts, L)
-            g = np.linalg.norm(surface.field_gradient(pts.reshape(-1, 3), L), axis=1).reshape(f.shape)
-            d_net = spec.network.signed(f, spec.level) / np.maximum(g, 1e-3 * np.pi / L)
+            d_net = network_distance(spec, pts.reshape(-1, 3)).reshape(pts.shape[:-1])
             solid = d_net if not skin else np.minimum(d_net, -d_body[i] - skin)
             phi[i] = np.maximum(d_body[i], solid)
             bar.update()
     phi[phi == 0.0] = 1e-12 * h  # an exact zero makes a degenerate triangle
-    outside = 1e3 * L
-    phi[[0, -1], :, :] = outside
-    phi[:, [0, -1], :] = outside
-    phi[:, :, [0, -1]] = outside
+    # the padding samples lie outside the body (d_body >= 0.68 h there), so phi > 0 on the
+    # grid's faces closes the surface by itself; forcing them larger would pull the body's
+    # faces at its minimum corner a third of a sample inward
     times["lattice"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     progress.step("marching cubes")
@@ -205,11 +197,11 @@ def fill_mesh(body: Body, spec, corner: tuple[float, float, float], skin: float,
     mesh.remove_unreferenced_vertices()
     if mesh.volume < 0:
         mesh.invert()
-    mesh, dropped, bodies = _main_body(mesh)
+    mesh, dropped = _main_body(mesh)
     times["mesh"] = time.perf_counter() - t2
     times["total"] = time.perf_counter() - t0
     body_volume = float(body.mesh.volume) if body.mesh is not None else _volume(body)
-    return FillMesh(mesh, body, spec, skin, corner, resolution, body_volume, dropped, times, bodies)
+    return FillMesh(mesh, body, spec, skin, corner, resolution, body_volume, dropped, times)
 
 
 def _onto_levels(verts: np.ndarray, d_body: np.ndarray, spec, corner: np.ndarray, skin: float,
@@ -221,29 +213,29 @@ def _onto_levels(verts: np.ndarray, d_body: np.ndarray, spec, corner: np.ndarray
     (verts and corner in grid coordinates: mm from the first sample.)"""
     L, surface = spec.cell_size, spec.surface
     q = verts - corner
-    f = surface.field(q, L)
-    g = np.linalg.norm(surface.field_gradient(q, L), axis=1)
-    d_net = spec.network.signed(f, spec.level) / np.maximum(g, 1e-3 * np.pi / L)
+    d_net = network_distance(spec, q)
     d_b = ndimage.map_coordinates(d_body, (verts / h).T, order=1, mode="nearest")
     lattice = d_net > d_b if not skin else (d_net > d_b) & (d_net < -d_b - skin)
-    target = spec.network.nearest_level(f[lattice], spec.level)
+    target = spec.network.nearest_level(surface.field(q[lattice], L), spec.level)
     out = verts.copy()
     out[lattice] = project_onto_levels(surface, L, q[lattice], target, max_step=0.5 * h) + corner
     return out
 
 
-def _main_body(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, list[float], int]:
-    """The largest body with its cavities; the floating pieces' volumes. A closed skin makes the
-    pores one cavity, so the surface has two parts (outer, and the cavity's, of negative
-    volume), and both stay; every other outward part is a floating piece."""
+def _main_body(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, list[float]]:
+    """The largest body with its cavities, and the floating pieces' volumes. A closed skin makes the pores one cavity, so the body's surface has two
+    parts: the outer one and the cavity's (of negative volume), which stays when it lies inside
+    the kept part's box; every other part goes (floating pieces and their own cavities)."""
     parts = mesh.split(only_watertight=False)
     if len(parts) <= 1:
-        return mesh, [], 1
+        return mesh, []
     volumes = np.array([p.volume for p in parts])
     keep = int(np.argmax(volumes))
-    cavities = [p for p, v in zip(parts, volumes) if v < 0]
+    lo, hi = parts[keep].bounds
+    cavities = [p for p, v in zip(parts, volumes)
+                if v < 0 and np.all(p.bounds[0] >= lo - 1e-9) and np.all(p.bounds[1] <= hi + 1e-9)]
     dropped = [float(v) for i, v in enumerate(volumes) if v > 0 and i != keep]
-    return trimesh.util.concatenate([parts[keep], *cavities]), dropped, 1
+    return trimesh.util.concatenate([parts[keep], *cavities]), dropped
 
 
 def _volume(body: Body) -> float:
