@@ -99,6 +99,7 @@ def cmd_fill(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
+    plan = result.plan  # where the lattice ended up (shifted if a boolean lost it first)
     spec = plan.spec
     kinds = ", ".join(f"{v} {k}" for k, v in report["faces_by_kind"].items())
     print(f"wrote {args.output}: {report['solids']} solid(s), {report['faces']} faces ({kinds}), "
@@ -116,6 +117,8 @@ def cmd_fill(args: argparse.Namespace) -> int:
     if report["dropped_pieces"]:
         print(f"  note: dropped {report['dropped_pieces']} floating piece(s) of together "
               f"{report['dropped_piece_volume_mm3']:.3g} mm^3")
+    for note in result.check.notes:
+        print(f"  note: {note}")
     if report["failures"]:
         print(f"  FLAGGED: written with --force although it failed: {'; '.join(report['failures'])}")
     if "mesh" in report:

@@ -193,6 +193,7 @@ class FillResult(BrepResult):
             "smallest_face_area_mm2": c.smallest_face_area,
             "max_edge_tolerance_mm": c.max_edge_tolerance, "max_vertex_tolerance_mm": c.max_vertex_tolerance,
             "dropped_pieces": len(self.dropped_pieces), "dropped_piece_volume_mm3": sum(self.dropped_pieces),
+            "notes": list(c.notes),
             "cells": list(self.spec.cells), "lattice_corner_mm": list(self.plan.corner),
             "seconds": dict(self.stage_seconds), "failures": self.failures(),
         }
