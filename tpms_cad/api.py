@@ -275,6 +275,15 @@ def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, le
     return Solid(result.occ)
 
 
+def printable_failures(mesh: trimesh.Trimesh) -> list[str]:
+    """What a printable mesh must be and this one is not (empty when it is good)."""
+    failed = [name for name, ok in (("watertight", mesh.is_watertight),
+                                    ("winding_consistent", mesh.is_winding_consistent)) if not ok]
+    if mesh.volume <= 0:
+        failed.append("positive volume")
+    return failed
+
+
 @dataclass
 class StlResult:
     """A capped triangle mesh of the lattice and what was measured about it."""
@@ -292,12 +301,7 @@ class StlResult:
         return self.spec.volume_fraction * self.spec.box_volume
 
     def failures(self) -> list[str]:
-        """What a printable mesh must be and this one is not (empty when it is good)."""
-        failed = [name for name, ok in (("watertight", self.mesh.is_watertight),
-                                        ("winding_consistent", self.mesh.is_winding_consistent)) if not ok]
-        if self.mesh.volume <= 0:
-            failed.append("positive volume")
-        return failed
+        return printable_failures(self.mesh)
 
     def report(self) -> dict:
         out = {"spec": self.spec.describe(), "notes": list(self.notes), "quality_before": self.quality_before}

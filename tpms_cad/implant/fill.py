@@ -90,8 +90,7 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         raise InputError(f"filling {body.name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
                          f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
                          param="cell_size")
-    spec = make_spec(type, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                     tolerance=tolerance, equation=equation, cells=cells)
+    spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
     per_cell = len(build_skeleton(spec).charts) + 6
     estimate = per_cell * math.prod(cells)
     if estimate > max_faces:
@@ -140,7 +139,6 @@ class FillResult(BrepResult):
     dropped_pieces: list[float] = field(default_factory=list)  # volumes of floating pieces, mm^3
     cut_faces: int = 0
     cut_faces_off: int = 0  # cut faces with a sample farther than the tolerance from the body's surface
-    lattice_report: dict = field(default_factory=dict)
 
     @property
     def volume_fraction(self) -> float:
@@ -335,5 +333,4 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     return FillResult(spec, shape, check, stage_seconds=times, boxes_per_cell=lattice.boxes_per_cell,
                       max_poles=lattice.max_poles, fit_attempts=lattice.fit_attempts, fit_share=lattice.fit_share,
                       plan=placed_plan, body_volume=volume(body.shape), skin_volume=skin_volume,
-                      dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off,
-                      lattice_report=lattice.report())
+                      dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off)

@@ -49,11 +49,9 @@ class FillMesh:
         return sum(1 for part in self.mesh.split(only_watertight=False) if part.volume > 0)
 
     def failures(self) -> list[str]:
-        m = self.mesh
-        out = [name for name, ok in (("watertight", m.is_watertight),
-                                     ("winding_consistent", m.is_winding_consistent)) if not ok]
-        if m.volume <= 0:
-            out.append("positive volume")
+        from ..api import printable_failures
+
+        out = printable_failures(self.mesh)
         if self.bodies != 1:
             out.append(f"{self.bodies} bodies, not one")
         return out
