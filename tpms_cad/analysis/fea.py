@@ -84,7 +84,7 @@ def material(name: str | None = None, youngs: float | None = None, poisson: floa
 
 def hashin_shtrikman_upper(relative_density: float, youngs: float, poisson: float) -> float:
     """Hashin-Shtrikman upper bound on E / E_s of an isotropic porous solid of that solid
-    fraction (voids as the second phase): no lattice of the solid may be stiffer (DESIGN.md)."""
+    fraction (voids as the second phase): no lattice of the solid may be stiffer (Hashin and Shtrikman, in the README's References)."""
     rho = float(relative_density)
     if not 0.0 < rho <= 1.0:
         raise InputError(f"relative density must be in (0, 1], got {relative_density}")

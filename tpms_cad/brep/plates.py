@@ -6,7 +6,7 @@ cells are tied to them. Each plate is a box as wide as the lattice, `thickness` 
 inner face lies in the lattice's bottom (z = 0) or top (z = H) plane: it touches the lattice
 only through the lattice's planar caps there, which the fuse merges into the plate. No curved
 face meets a plate face anywhere else, so the fuse has no tangent or coincident curved faces
-to resolve (what made booleans on lattices go wrong; see DESIGN.md).
+to resolve (what made a first trial of booleans on a lattice lose volume; see docs/fill.md).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """OCCT booleans that shape a lattice like a body: lattice ∩ body, and body − (inset − lattice).
 
-The trap (DESIGN.md, "Implant-shaped lattices"): cutting the lattice with the skin's inner
+The trap (a first trial on an 18-cell gyroid lattice, docs/fill.md): cutting the lattice with the skin's inner
 surface and then fusing the skin makes the cut faces coincide with the skin's inner faces,
 and OCCT's fuse then returned a body with free edges and part of its volume missing. Fusing
 over an overlap instead worked on a cylinder but ran for over nine minutes on a diamond tube.
