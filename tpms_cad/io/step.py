@@ -37,6 +37,7 @@ from .. import __version__
 from ..errors import ValidationError
 from ..occtools import max_tolerance
 from .files import atomic_output
+from .step_compact import share_identical_leaves
 
 FIXED_TIMESTAMP = "2000-01-01T00:00:00"
 # Reals are written to 10 significant digits (OCCT writes 13): a rounding of 5e-11 of the
@@ -106,7 +107,8 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
 
 def _step_text(writer: STEPControl_Writer) -> bytes:
     """The file's bytes, as STEPControl_Writer.WriteStream makes them (StepData_StepWriter:
-    send the model, print it) but with SIGNIFICANT_DIGITS per real instead of OCCT's 13."""
+    send the model, print it) but with SIGNIFICANT_DIGITS per real instead of OCCT's 13, and
+    each distinct point, direction and 2-D context written once (io.step_compact)."""
     sw = StepData_StepWriter(writer.Model())
     floats = sw.FloatWriter()
     floats.SetFormat(f"%.{SIGNIFICANT_DIGITS - 1}E")
@@ -116,7 +118,7 @@ def _step_text(writer: STEPControl_Writer) -> bytes:
     buf = io.BytesIO()
     if not sw.Print(buf):
         raise ValidationError("writing the STEP file failed")
-    return buf.getvalue()
+    return share_identical_leaves(buf.getvalue())
 
 
 def _ascii(text: str) -> str:
