@@ -260,7 +260,8 @@ def test_stl_fill_of_a_cylinder(skin):
 
 def test_an_stl_body_fills_to_stl(tmp_path):
     """A sphere of radius 4 from trimesh, as an STL body: to STL output, watertight, one body,
-    volume within 1 % of the estimate; to STEP output it is refused in one line."""
+    volume within 1 % of the estimate; to STEP output it is refused in one line (20,480 triangles
+    are more than a B-rep fill takes)."""
     import trimesh
 
     sphere = trimesh.creation.icosphere(subdivisions=5, radius=4.0)
@@ -285,8 +286,59 @@ def test_an_stl_body_fills_to_stl(tmp_path):
     assert rep["volume_mm3"] == pytest.approx(v, rel=0.01)
     step = tmp_path / "filled.step"
     r = run_cli("fill", "--body", body, "--cell-size", 2, "-o", step)
-    assert r.returncode == 2 and "is a triangle mesh, which is filled as STL" in r.stderr
+    assert r.returncode == 2 and "has 20480 triangles, more than the 2000 a STEP fill takes" in r.stderr
+    assert "use STL output" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not step.exists()
+
+
+@pytest.fixture(scope="module")
+def small_sphere(tmp_path_factory):
+    """An STL sphere of radius 1 mm (320 triangles) centred at the origin."""
+    import trimesh
+
+    path = tmp_path_factory.mktemp("sphere") / "sphere.stl"
+    trimesh.creation.icosphere(subdivisions=2, radius=1.0).export(path)
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".step", ".stl"])
+def test_a_body_in_a_pore_misses_the_lattice(small_sphere, suffix, tmp_path):
+    """The solid primitive at porosity 0.75 has struts about 0.16 L thick through the cell's
+    face centres; a sphere of radius L/2 round a cell corner is 0.55 L from their axes."""
+    out = tmp_path / f"x{suffix}"
+    args = ["--body", small_sphere, "--type", "primitive", "--network", "solid", "--porosity", 0.75,
+            "--cell-size", 2, "-o", out]
+    r = run_cli("fill", *args, "--origin", 0, 0, 0)
+    assert r.returncode == 2 and "'sphere.stl' misses the lattice" in r.stderr, r.stderr
+    assert "(--origin)" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+    if suffix == ".stl":  # the same sphere round a cell centre is filled
+        r = run_cli("fill", *args, "--origin", 1, 1, 1, "-q")
+        assert r.returncode == 0, r.stderr
+        assert out.exists()
+
+
+def test_a_skin_on_a_mesh_body_is_stl_work(small_sphere, tmp_path):
+    out = tmp_path / "x.step"
+    r = run_cli("fill", "--body", small_sphere, "--cell-size", 0.5, "--skin", 0.1, "-o", out)
+    assert r.returncode == 2 and "is a triangle mesh: a --skin on it is made in STL output" in r.stderr, r.stderr
+    assert not out.exists()
+
+
+def test_a_mesh_becomes_a_planar_brep():
+    """as_brep: one planar face per triangle, sewn closed, coplanar neighbours merged."""
+    import trimesh
+
+    from tpms_cad.analysis.verify import check_brep
+
+    box = bodies.as_brep(bodies.from_mesh(trimesh.creation.box((2, 3, 4)), "box"))
+    check = check_brep(box.shape)
+    assert check.valid and check.free_edges == 0 and check.faces == 6
+    assert check.volume == pytest.approx(24.0, rel=1e-12)
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+    check = check_brep(bodies.as_brep(bodies.from_mesh(sphere, "sphere")).shape)
+    assert check.valid and check.free_edges == 0 and check.faces == 320
+    assert check.volume == pytest.approx(sphere.volume, rel=1e-12)
 
 
 @pytest.mark.slow
@@ -315,3 +367,36 @@ def test_the_issues_tube(tmp_path):
     assert c.valid and c.solids == 1 and c.free_edges == 0
     v, _ = estimate(result.plan, lambda p, t: in_tube(p, 12, 6, 8, t), diamond, (12, 12, 8), 0.4)
     assert c.volume == pytest.approx(v, rel=0.005)
+
+
+@pytest.mark.slow
+def test_a_small_stl_body_fills_to_step(tmp_path):
+    """An STL sphere of radius 4 (1,280 triangles) to STEP output: each triangle a planar face
+    (as_brep), cut by OCCT; one valid solid, the volume of the faceted sphere's fill within 1 %
+    of the point estimate (~110 s)."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=4.0)
+    body = tmp_path / "sphere.stl"
+    sphere.export(body)
+    out = tmp_path / "sphere.step"
+    r = run_cli("fill", "--body", body, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2, "-o", out,
+                "--json", "-q")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["failures"] == [] and rep["solids"] == 1 and rep["free_edges"] == 0
+    assert rep["cut_faces_off_surface"] == 0
+    shape = occ_read_step(out)
+    assert occ_valid(shape) and occ_volume(shape) == pytest.approx(rep["volume_mm3"], rel=2e-4)
+    normals, offsets = sphere.face_normals, np.einsum("ij,ij->i", sphere.face_normals, sphere.triangles[:, 0])
+
+    def in_polyhedron(p, t):  # convex: inside every face's plane (in chunks: 1,280 planes)
+        return np.concatenate([np.all(c @ normals.T <= offsets + 1e-12, axis=1) for c in np.array_split(p, 200)])
+
+    class Placed:  # what estimate() reads
+        spec = plan_fill(bodies.from_mesh(sphere, "sphere"), "gyroid", porosity=0.7, cell_size=2,
+                         stl_resolution=32).spec
+        corner = rep["lattice_corner_mm"]
+
+    v, _ = estimate(Placed, in_polyhedron, gyroid, (4, 4, 4), 0.0, (-4, -4, -4))
+    assert rep["volume_mm3"] == pytest.approx(v, rel=0.01)

@@ -249,8 +249,9 @@ def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, le
     cut to the body (OCCT booleans), with a solid skin of thickness `skin` inside its surface.
 
     Args:
-        body: a build123d Solid (or any OCC solid), a STEP path, or a built-in body
-            (tpms_cad.implant.bodies.box / cylinder / tube).
+        body: a build123d Solid (or any OCC solid), a STEP path, a small STL path (up to
+            2000 triangles, no skin), or a built-in body (tpms_cad.implant.bodies.box /
+            cylinder / tube).
         type ... equation: the lattice, as make_spec; cell_size in mm.
         skin: wall thickness in mm inside the body's surface (0: the lattice is open at the cut).
         origin: where a cell corner sits (default: the lattice is centred on the body's box).

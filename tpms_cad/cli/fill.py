@@ -15,7 +15,7 @@ def add_fill_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("body (one of)")
     b = g.add_mutually_exclusive_group(required=True)
     b.add_argument("--body", metavar="FILE", help="a solid from a STEP file (.step, .stp), or a closed mesh "
-                   "from an STL file (STL output only)")
+                   "from an STL file (to STEP output only up to 2000 triangles, and without --skin)")
     b.add_argument("--box", type=float, nargs=3, metavar=("X", "Y", "Z"), help="a box X x Y x Z mm")
     b.add_argument("--cylinder", type=float, nargs=2, metavar=("D", "H"), help="a cylinder along z, D x H mm")
     b.add_argument("--tube", type=float, nargs=3, metavar=("D_OUT", "D_IN", "H"),

@@ -1,5 +1,5 @@
 """The bodies a lattice fills: built-in box, cylinder and tube, a solid read from STEP, or a
-closed triangle mesh read from STL (STL output only).
+closed triangle mesh read from STL (for STEP output only when it is small: as_brep).
 
 B-rep bodies come with their inward offset (the inside of a skin of thickness t); the
 built-in ones also with their exact signed distance, which the STL output samples. Built-in
@@ -15,19 +15,29 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
-from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
+from OCP.BRepBuilderAPI import (BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakePolygon, BRepBuilderAPI_MakeSolid,
+                                BRepBuilderAPI_Sewing, BRepBuilderAPI_Transform)
 from OCP.BRepOffset import BRepOffset_Skin
 from OCP.BRepOffsetAPI import BRepOffsetAPI_MakeOffsetShape
 from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakeCylinder
 from OCP.GeomAbs import GeomAbs_Intersection
 from OCP.gp import gp_Ax2, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec
-from OCP.TopoDS import TopoDS_Shape
+from OCP.ShapeFix import ShapeFix_Solid
+from OCP.ShapeUpgrade import ShapeUpgrade_UnifySameDomain
+from OCP.TopAbs import TopAbs_SHELL
+from OCP.TopExp import TopExp_Explorer
+from OCP.TopoDS import TopoDS, TopoDS_Shape
 
 from ..errors import InputError, ValidationError
 from ..occtools import solids
 
 if TYPE_CHECKING:
     import trimesh
+
+# A mesh body goes to a B-rep fill (STEP output) only up to this many triangles: each becomes
+# a planar face that the booleans cut (a sphere of 1,280 triangles in 2 mm gyroid cells: 49 s of
+# booleans, 89 s in all); more is STL output's work.
+MAX_MESH_TRIANGLES_FOR_BREP = 2000
 
 Distance = Callable[[np.ndarray], np.ndarray]  # points (..., 3) -> signed distance (...), < 0 inside
 
@@ -138,13 +148,25 @@ def _solid(shape: TopoDS_Shape, what: str) -> TopoDS_Shape:
 
 
 def offset_inward(shape: TopoDS_Shape, t: float, tolerance: float) -> TopoDS_Shape:
-    """OCCT's offset of a solid's faces by -t (sharp edges kept by intersection)."""
+    """OCCT's offset of a solid's faces by -t (sharp edges kept by intersection), checked: a
+    failed offset can come back as one 'solid' that is invalid or nearly empty (a faceted
+    sphere's gave 0.009 mm^3 of 196)."""
+    from ..analysis.verify import check_brep, volume
+
     maker = BRepOffsetAPI_MakeOffsetShape()
     maker.PerformByJoin(shape, -t, tolerance, BRepOffset_Skin, False, False, GeomAbs_Intersection)
+    failed = ValidationError(f"OCCT could not offset the body inward by {t:g} mm for the skin "
+                             "(try a thinner --skin, a body without tiny features, or STL output)")
     if not maker.IsDone():
-        raise ValidationError(f"OCCT could not offset the body inward by {t:g} mm for the skin "
-                              "(try a thinner --skin, or a body without tiny features)")
-    return _solid(maker.Shape(), "the skin's inner body")
+        raise failed
+    try:
+        inner = _solid(maker.Shape(), "the skin's inner body")
+    except InputError:
+        raise failed from None
+    check = check_brep(inner)
+    if not check.valid or check.free_edges or not 0 < check.volume < volume(shape):
+        raise failed
+    return inner
 
 
 def from_shape(shape: TopoDS_Shape, name: str) -> Body:
@@ -170,7 +192,8 @@ def from_step(path: str | os.PathLike) -> Body:
 
 
 def from_mesh(mesh: "trimesh.Trimesh", name: str) -> Body:
-    """A body from a closed triangle mesh (segmented CT, ...): STL output only."""
+    """A body from a closed triangle mesh (segmented CT, ...): filled as STL, or as a B-rep
+    after as_brep."""
     if not (mesh.is_watertight and mesh.is_winding_consistent) or len(mesh.faces) == 0:
         raise InputError(f"{name} is not a closed mesh (watertight {mesh.is_watertight}, consistent winding "
                          f"{mesh.is_winding_consistent}): a body must enclose a volume", param="body")
@@ -178,6 +201,40 @@ def from_mesh(mesh: "trimesh.Trimesh", name: str) -> Body:
         mesh = mesh.copy()
         mesh.invert()
     return Body(name, None, None, None, mesh=mesh)
+
+
+def as_brep(body: Body) -> Body:
+    """The body with a B-rep: a mesh body's triangles sewn into planar faces (coplanar
+    neighbours merged), refused past MAX_MESH_TRIANGLES_FOR_BREP. A mesh body has no inset:
+    OCCT's offset of a faceted solid fails, so its skin is STL output's work."""
+    if body.shape is not None or body.mesh is None:
+        return body
+    triangles = len(body.mesh.faces)
+    if triangles > MAX_MESH_TRIANGLES_FOR_BREP:
+        raise InputError(f"{body.name} has {triangles} triangles, more than the {MAX_MESH_TRIANGLES_FOR_BREP} a "
+                         "STEP fill takes (each becomes a planar face the booleans cut): use STL output "
+                         "(-o part.stl), which fills the mesh directly", param="body")
+    shape = from_shape(mesh_to_shape(body.mesh), body.name).shape
+    return Body(body.name, shape, None, body.distance, body.smallest, body.mesh)
+
+
+def mesh_to_shape(mesh: "trimesh.Trimesh", tolerance: float = 1e-6) -> TopoDS_Shape:
+    """A closed triangle mesh as an OCC solid: one planar face per triangle, sewn (OCCT's
+    BRepBuilderAPI_Sewing), coplanar neighbours merged (ShapeUpgrade_UnifySameDomain)."""
+    sewing = BRepBuilderAPI_Sewing(tolerance)
+    points = [gp_Pnt(*map(float, v)) for v in mesh.vertices]
+    for a, b, c in mesh.faces:
+        wire = BRepBuilderAPI_MakePolygon(points[a], points[b], points[c], True).Wire()
+        sewing.Add(BRepBuilderAPI_MakeFace(wire, True).Face())
+    sewing.Perform()
+    shells = TopExp_Explorer(sewing.SewedShape(), TopAbs_SHELL)
+    if not shells.More():
+        raise InputError("the mesh's triangles do not sew into a closed shell", param="body")
+    fix = ShapeFix_Solid(BRepBuilderAPI_MakeSolid(TopoDS.Shell(shells.Current())).Solid())
+    fix.Perform()  # orients the shell outward
+    unify = ShapeUpgrade_UnifySameDomain(fix.Solid(), True, True, False)
+    unify.Build()
+    return unify.Shape()
 
 
 def from_stl(path: str | os.PathLike) -> Body:

@@ -20,7 +20,7 @@ from OCP.BRepClass3d import BRepClass3d_SolidClassifier
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_BSplineSurface
 from OCP.gp import gp_Pnt
-from OCP.TopAbs import TopAbs_ON
+from OCP.TopAbs import TopAbs_IN, TopAbs_ON
 
 from ..analysis.verify import BrepCheck, check_brep, judge, level_set_distance, volume
 from ..api import BrepResult, build_brep
@@ -28,7 +28,7 @@ from ..errors import InputError, ValidationError
 from ..occtools import faces, solids, triangulation
 from ..progress import Progress
 from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
-from .bodies import Body, moved
+from .bodies import Body, as_brep, moved
 from .cut import FUZZY_SHARE, common, cut
 
 MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (booleans' time, memory)
@@ -38,6 +38,7 @@ MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (
 # keeps clear of the box by three quarters of the skin.)
 CUT_MARGIN = 0.02
 FILL_FRACTION_ERROR = 0.02  # |lattice volume fraction inside the body - target| a fill may have
+SHARE_SAMPLES = 4096  # random points of the body's box that estimate the lattice's share in the body
 RETRY_SHIFTS = ((0.137, 0.071, 0.053), (0.291, 0.183, 0.117))  # x cell size: placements after a lost lattice
 
 
@@ -83,14 +84,20 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
 
         check_grid(lo, hi, cell_size / check_resolution(stl_resolution), stl_resolution)
         return FillPlan(body, cell, corner, skin, 0, origin is not None)
-    if body.shape is None:
-        raise InputError(f"{body.name} is a triangle mesh, which is filled as STL (tpms-cad fill -o part.stl, or "
-                         "tpms_cad.implant.implicit.fill_mesh); a B-rep fill needs a B-rep body", param="body")
+    if body.shape is None and skin:
+        raise InputError(f"{body.name} is a triangle mesh: a skin on it is made in STL output (-o part.stl); "
+                         "OCCT cannot offset a faceted body for a STEP skin", param="skin")
     if max(cells) > MAX_CELLS:
         raise InputError(f"filling {body.name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
                          f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
                          param="cell_size")
+    body = as_brep(body)
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
+    inside, in_lattice = sample_lattice_share(body, spec, corner)
+    if inside and not in_lattice:
+        raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
+                         "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
+                         param="origin")
     per_cell = len(build_skeleton(spec).charts) + 6
     estimate = per_cell * math.prod(cells)
     if estimate > max_faces:
@@ -98,6 +105,24 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
                          f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
                          "bigger cells, or STL output (-o part.stl)", param="cell_size")
     return FillPlan(body, spec, corner, skin, estimate, origin is not None)
+
+
+def sample_lattice_share(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> tuple[int, int]:
+    """(sample points inside the body, of them inside the lattice's material) for n seeded
+    random points of the body's box: OCCT's booleans play no part. Inside the body by its exact
+    distance when it has one, else by OCCT's point classifier."""
+    lo, hi = body.bounds()
+    points = lo + np.random.default_rng(0).random((n, 3)) * (hi - lo)
+    if body.distance is not None:
+        inside = body.distance(points) < 0
+    else:
+        classifier = BRepClass3d_SolidClassifier(body.shape)
+        inside = np.zeros(n, bool)
+        for i, p in enumerate(points):
+            classifier.Perform(gp_Pnt(*map(float, p)), 1e-9)
+            inside[i] = classifier.State() == TopAbs_IN
+    f = spec.surface.field(points[inside] - np.asarray(corner), spec.cell_size)
+    return int(inside.sum()), int(spec.network.inside(f, spec.level).sum())
 
 
 def lattice_box(lo: np.ndarray, hi: np.ndarray, cell_size: float, origin, margin: float
