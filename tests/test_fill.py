@@ -303,8 +303,9 @@ def small_sphere(tmp_path_factory):
 
 @pytest.mark.parametrize("suffix", [".step", ".stl"])
 def test_a_body_in_a_pore_misses_the_lattice(small_sphere, suffix, tmp_path):
-    """The solid primitive at porosity 0.75 has struts about 0.16 L thick through the cell's
-    face centres; a sphere of radius L/2 round a cell corner is 0.55 L from their axes."""
+    """The solid primitive at porosity 0.75 is struts through the cells' face centres, 0.71 L
+    from a cell corner: in a sphere of radius L/2 round the corner the field's lowest value is
+    -0.72 against the level -0.87 (a pore); round a cell centre the sphere is lattice."""
     out = tmp_path / f"x{suffix}"
     args = ["--body", small_sphere, "--type", "primitive", "--network", "solid", "--porosity", 0.75,
             "--cell-size", 2, "-o", out]
@@ -339,6 +340,10 @@ def test_a_mesh_becomes_a_planar_brep():
     check = check_brep(bodies.as_brep(bodies.from_mesh(sphere, "sphere")).shape)
     assert check.valid and check.free_edges == 0 and check.faces == 320
     assert check.volume == pytest.approx(sphere.volume, rel=1e-12)
+    two = trimesh.util.concatenate([trimesh.creation.box((2, 2, 2)),
+                                    trimesh.creation.box((2, 2, 2)).apply_translation((5, 0, 0))])
+    with pytest.raises(InputError, match="sew into 2 shells, not one"):
+        bodies.as_brep(bodies.from_mesh(two, "two cubes"))
 
 
 @pytest.mark.slow

@@ -7,11 +7,12 @@ import pytest
 from helpers import occ_count, occ_free_edges, occ_read_step, occ_valid, occ_volume
 
 from tpms_cad.io import step as step_io
+from tpms_cad.io import step_compact
 from tpms_cad.io.step_compact import share_identical_leaves
 
 TINY = b"""ISO-10303-21;
 HEADER;
-FILE_NAME('a#1','',(''),(''),'','','');
+FILE_NAME('a#4','',(''),(''),'','','');
 ENDSEC;
 DATA;
 #1 = VERTEX_POINT('',#2);
@@ -51,10 +52,17 @@ def test_repeats_are_dropped_and_their_references_point_at_the_first():
 
 def test_strings_header_and_layout_are_kept():
     out = share_identical_leaves(TINY)
-    assert b"FILE_NAME('a#1'" in out and b"PRODUCT('p #4','see #5','',(#2));" in out
+    assert b"FILE_NAME('a#4'" in out and b"PRODUCT('p #4','see #5','',(#2));" in out
     assert out.endswith(b"ENDSEC;\nEND-ISO-10303-21;\n")
     assert share_identical_leaves(out) == out  # nothing left to share
     assert share_identical_leaves(b"not a step file") == b"not a step file"
+
+
+@pytest.mark.parametrize("chunk", [1, 7, 50, 4096])
+def test_the_result_does_not_depend_on_the_chunk_size(chunk, monkeypatch):
+    whole = share_identical_leaves(TINY)
+    monkeypatch.setattr(step_compact, "CHUNK_BYTES", chunk)
+    assert share_identical_leaves(TINY) == whole
 
 
 @pytest.mark.parametrize("name", ["diamond", "iwp"])

@@ -48,8 +48,8 @@ class Body:
     closed triangle mesh (STL output)."""
 
     name: str  # as said in messages and reports: "cylinder D 10 x H 5 mm"
-    shape: TopoDS_Shape | None  # None for a mesh body (STL output only)
-    inset: Callable[[float], TopoDS_Shape] | None  # t -> the body shrunk by t (the inside of a skin)
+    shape: TopoDS_Shape | None  # None for a mesh body until as_brep
+    inset: Callable[[float], TopoDS_Shape] | None  # t -> the body shrunk by t (the inside of a skin); None: no skin
     distance: Distance | None = None  # exact signed distance (built-in bodies)
     smallest: float = math.inf  # the body's thinnest dimension (wall, height, diameter), mm
     mesh: "trimesh.Trimesh | None" = None  # a closed triangle mesh (STL bodies)
@@ -150,7 +150,11 @@ def _solid(shape: TopoDS_Shape, what: str) -> TopoDS_Shape:
 def offset_inward(shape: TopoDS_Shape, t: float, tolerance: float) -> TopoDS_Shape:
     """OCCT's offset of a solid's faces by -t (sharp edges kept by intersection), checked: a
     failed offset can come back as one 'solid' that is invalid or nearly empty (a faceted
-    sphere's gave 0.009 mm^3 of 196)."""
+    sphere's gave 0.009 mm^3 of 196). Its volume must be under the body's and at least half of
+    V - A t (A the body's area: the first-order volume of the inset)."""
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
     from ..analysis.verify import check_brep, volume
 
     maker = BRepOffsetAPI_MakeOffsetShape()
@@ -164,7 +168,10 @@ def offset_inward(shape: TopoDS_Shape, t: float, tolerance: float) -> TopoDS_Sha
     except InputError:
         raise failed from None
     check = check_brep(inner)
-    if not check.valid or check.free_edges or not 0 < check.volume < volume(shape):
+    area = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(shape, area)
+    outer = volume(shape)
+    if not check.valid or check.free_edges or not max(0.0, 0.5 * (outer - area.Mass() * t)) < check.volume < outer:
         raise failed
     return inner
 
@@ -214,7 +221,12 @@ def as_brep(body: Body) -> Body:
         raise InputError(f"{body.name} has {triangles} triangles, more than the {MAX_MESH_TRIANGLES_FOR_BREP} a "
                          "STEP fill takes (each becomes a planar face the booleans cut): use STL output "
                          "(-o part.stl), which fills the mesh directly", param="body")
+    from ..analysis.verify import volume
+
     shape = from_shape(mesh_to_shape(body.mesh), body.name).shape
+    if abs(volume(shape) - body.mesh.volume) > 1e-6 * body.mesh.volume:
+        raise InputError(f"{body.name}: its B-rep encloses {volume(shape):.6g} mm^3, the mesh {body.mesh.volume:.6g} "
+                         "mm^3; use STL output (-o part.stl)", param="body")
     return Body(body.name, shape, None, body.distance, body.smallest, body.mesh)
 
 
@@ -227,10 +239,15 @@ def mesh_to_shape(mesh: "trimesh.Trimesh", tolerance: float = 1e-6) -> TopoDS_Sh
         wire = BRepBuilderAPI_MakePolygon(points[a], points[b], points[c], True).Wire()
         sewing.Add(BRepBuilderAPI_MakeFace(wire, True).Face())
     sewing.Perform()
-    shells = TopExp_Explorer(sewing.SewedShape(), TopAbs_SHELL)
-    if not shells.More():
-        raise InputError("the mesh's triangles do not sew into a closed shell", param="body")
-    fix = ShapeFix_Solid(BRepBuilderAPI_MakeSolid(TopoDS.Shell(shells.Current())).Solid())
+    shells = []
+    explorer = TopExp_Explorer(sewing.SewedShape(), TopAbs_SHELL)
+    while explorer.More():
+        shells.append(TopoDS.Shell(explorer.Current()))
+        explorer.Next()
+    if len(shells) != 1:
+        raise InputError(f"the mesh's triangles sew into {len(shells)} shells, not one: a STEP fill takes a mesh "
+                         "of one closed surface (STL output takes any closed mesh)", param="body")
+    fix = ShapeFix_Solid(BRepBuilderAPI_MakeSolid(shells[0]).Solid())
     fix.Perform()  # orients the shell outward
     unify = ShapeUpgrade_UnifySameDomain(fix.Solid(), True, True, False)
     unify.Build()

@@ -38,7 +38,8 @@ MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (
 # keeps clear of the box by three quarters of the skin.)
 CUT_MARGIN = 0.02
 FILL_FRACTION_ERROR = 0.02  # |lattice volume fraction inside the body - target| a fill may have
-SHARE_SAMPLES = 4096  # random points of the body's box that estimate the lattice's share in the body
+SHARE_SAMPLES = 4096  # random points of the body's box that test whether it lies in a pore
+MISS_CONFIDENCE = 1e-6  # chance that a body overlapping the lattice by its volume fraction shows no sample in it
 RETRY_SHIFTS = ((0.137, 0.071, 0.053), (0.291, 0.183, 0.117))  # x cell size: placements after a lost lattice
 
 
@@ -84,45 +85,57 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
 
         check_grid(lo, hi, cell_size / check_resolution(stl_resolution), stl_resolution)
         return FillPlan(body, cell, corner, skin, 0, origin is not None)
-    if body.shape is None and skin:
+    if skin and body.inset is None:
         raise InputError(f"{body.name} is a triangle mesh: a skin on it is made in STL output (-o part.stl); "
-                         "OCCT cannot offset a faceted body for a STEP skin", param="skin")
+                         "OCCT cannot offset a faceted body for a STEP skin" if body.mesh is not None else
+                         f"{body.name} has no inward offset for a skin", param="skin")
     if max(cells) > MAX_CELLS:
         raise InputError(f"filling {body.name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
                          f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
                          param="cell_size")
-    body = as_brep(body)
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
-    inside, in_lattice = sample_lattice_share(body, spec, corner)
-    if inside and not in_lattice:
-        raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
-                         "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
-                         param="origin")
     per_cell = len(build_skeleton(spec).charts) + 6
     estimate = per_cell * math.prod(cells)
     if estimate > max_faces:
         raise InputError(f"filling {body.name} with {spec.cells_label} cells of {cell_size:g} mm needs about "
                          f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
                          "bigger cells, or STL output (-o part.stl)", param="cell_size")
+    body = as_brep(body)
+    inside = points_inside_missing_lattice(body, spec, corner)
+    if inside:
+        raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
+                         "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
+                         param="origin")
     return FillPlan(body, spec, corner, skin, estimate, origin is not None)
 
 
-def sample_lattice_share(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> tuple[int, int]:
-    """(sample points inside the body, of them inside the lattice's material) for n seeded
-    random points of the body's box: OCCT's booleans play no part. Inside the body by its exact
-    distance when it has one, else by OCCT's point classifier."""
+def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> int:
+    """0 unless the body seems to sit in a pore; then how many of n seeded random points of its
+    box lie inside it (all outside the lattice's material). OCCT's booleans play no part.
+
+    The lattice's points are classified first, and one inside the body settles it (a normal
+    body costs a few classifications); only when none is do the others get counted, and the
+    body is said to miss the lattice only when enough of them (MISS_CONFIDENCE) lie inside it
+    that a body overlapping the lattice by its volume fraction would have shown one."""
     lo, hi = body.bounds()
     points = lo + np.random.default_rng(0).random((n, 3)) * (hi - lo)
+    in_lattice = spec.network.inside(spec.surface.field(points - np.asarray(corner), spec.cell_size), spec.level)
     if body.distance is not None:
         inside = body.distance(points) < 0
+        if (inside & in_lattice).any():
+            return 0
     else:
         classifier = BRepClass3d_SolidClassifier(body.shape)
-        inside = np.zeros(n, bool)
-        for i, p in enumerate(points):
+
+        def is_inside(p) -> bool:
             classifier.Perform(gp_Pnt(*map(float, p)), 1e-9)
-            inside[i] = classifier.State() == TopAbs_IN
-    f = spec.surface.field(points[inside] - np.asarray(corner), spec.cell_size)
-    return int(inside.sum()), int(spec.network.inside(f, spec.level).sum())
+            return classifier.State() == TopAbs_IN
+
+        if any(is_inside(p) for p in points[in_lattice]):
+            return 0
+        inside = np.array([is_inside(p) for p in points[~in_lattice]], bool)
+    needed = math.log(MISS_CONFIDENCE) / math.log(1.0 - spec.volume_fraction)
+    return int(inside.sum()) if inside.sum() >= needed else 0
 
 
 def lattice_box(lo: np.ndarray, hi: np.ndarray, cell_size: float, origin, margin: float

@@ -184,6 +184,9 @@ def fill_mesh(body: Body, spec, corner: tuple[float, float, float], skin: float,
     # faces at its minimum corner a third of a sample inward
     times["lattice"] = time.perf_counter() - t1
     t2 = time.perf_counter()
+    if not (d_body < 0).any():
+        raise InputError(f"no sample of the grid lies inside {body.name} (thinner than a sample, {h:.3g} mm): "
+                         "a higher --resolution", param="resolution")
     if not (phi < 0).any():
         raise InputError(f"{body.name} misses the lattice: no sample inside it lies in the lattice's material (it "
                          "sits in a pore): move the lattice (--origin) or use smaller cells", param="origin")
