@@ -27,7 +27,7 @@ _STRING_OR_REFERENCE = re.compile(rb"('(?:[^']|'')*'|#\d+)")
 _WHITE_SPACE = re.compile(rb"\s+")
 
 
-CHUNK_BYTES = 1 << 20  # rewritten a megabyte at a time, so a 300 MB file needs no 300 MB lists
+CHUNK_BYTES = 1 << 20  # references rewritten a megabyte at a time: no list of every token in a 300 MB file
 
 
 def share_identical_leaves(text: bytes) -> bytes:
@@ -36,26 +36,29 @@ def share_identical_leaves(text: bytes) -> bytes:
     end = text.rfind(b"ENDSEC;")
     if start < 0 or end <= start:
         return text
-    repeat_of = _repeated_leaves(text, start, end)
+    repeat_of, repeats = _repeated_leaves(text, start, end)
     if not repeat_of:
         return text
-
-    def drop_repeat(match: re.Match) -> bytes:
-        return b"" if b"#" + match.group(1) in repeat_of else match.group(0)
-
     out = [text[:start]]
-    for chunk in _record_chunks(text, start, end):
-        pieces = _STRING_OR_REFERENCE.split(_LEAF_RECORD.sub(drop_repeat, chunk))
-        pieces[1::2] = [repeat_of.get(token, token) for token in pieces[1::2]]
-        out.append(b"".join(pieces))
+    kept: list[bytes] = []  # the text between repeats, waiting for its references to be rewritten
+    size, position = 0, start
+    for begin, finish in repeats + [(end, end)]:
+        kept.append(text[position:begin])
+        size, position = size + begin - position, finish
+        if size >= CHUNK_BYTES or begin == end:
+            pieces = _STRING_OR_REFERENCE.split(b"".join(kept))  # text, token, text, token, ...
+            pieces[1::2] = [repeat_of.get(token, token) for token in pieces[1::2]]
+            out.append(b"".join(pieces))
+            kept, size = [], 0
     out.append(text[end:])
     return b"".join(out)
 
 
-def _repeated_leaves(text: bytes, start: int, end: int) -> dict[bytes, bytes]:
-    """`#id` of each repeated leaf -> `#id` of its first instance."""
-    first_of: dict[bytes, bytes] = {}  # a leaf's unwrapped text -> `#id` of its first instance
+def _repeated_leaves(text: bytes, start: int, end: int) -> tuple[dict[bytes, bytes], list[tuple[int, int]]]:
+    """`#id` of each repeated leaf -> `#id` of its first instance, and the repeats' spans."""
+    first_of: dict[bytes, bytes] = {}  # a leaf's text without white space -> `#id` of its first instance
     repeat_of: dict[bytes, bytes] = {}
+    spans = []
     for match in _LEAF_RECORD.finditer(text, start, end):
         body = match.group(2)
         key = _WHITE_SPACE.sub(b"", body) if b"\n" in body else body
@@ -63,13 +66,5 @@ def _repeated_leaves(text: bytes, start: int, end: int) -> dict[bytes, bytes]:
         first = first_of.setdefault(key, reference)
         if first is not reference:
             repeat_of[reference] = first
-    return repeat_of
-
-
-def _record_chunks(text: bytes, start: int, end: int):
-    """Pieces of text[start:end] of about CHUNK_BYTES that end where a record line begins."""
-    while start < end:
-        cut = text.find(b"\n#", min(start + CHUNK_BYTES, end), end)
-        cut = end if cut < 0 else cut + 1
-        yield text[start:cut]
-        start = cut
+            spans.append(match.span())
+    return repeat_of, spans
