@@ -55,6 +55,15 @@ def estimate(result, inside, field, box_hi, skin, box_lo=(0.0, 0.0, 0.0)):
     return size * share, size * np.sqrt(share * (1 - share) / POINTS)
 
 
+def fill_report(*args):
+    """`tpms-cad fill ... --json -q`: its report, once it has passed as one closed solid."""
+    r = run_cli("fill", *args, "--json", "-q")
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(r.stdout)
+    assert rep["failures"] == [] and rep["solids"] == 1 and rep["free_edges"] == 0
+    return rep
+
+
 def cut_face_points(shape):
     """Triangulation nodes of the faces that are not B-splines (the body's planes and cylinder)."""
     from OCP.BRepAdaptor import BRepAdaptor_Surface
@@ -205,11 +214,7 @@ def test_a_step_body_is_filled(tmp_path):
     body = tmp_path / "block.step"
     bd.export_step(bd.Pos(*lo) * bd.Box(*size, align=(bd.Align.MIN, bd.Align.MIN, bd.Align.MIN)), str(body))
     out = tmp_path / "block_filled.step"
-    r = run_cli("fill", "--body", body, "--type", "primitive", "--cell-size", 2, "--skin", 0.3, "-o", out,
-                "--json", "-q")
-    assert r.returncode == 0, r.stderr
-    rep = json.loads(r.stdout)
-    assert rep["failures"] == [] and rep["solids"] == 1 and rep["free_edges"] == 0
+    rep = fill_report("--body", body, "--type", "primitive", "--cell-size", 2, "--skin", 0.3, "-o", out)
     assert rep["body_volume_mm3"] == pytest.approx(40.0, rel=1e-9)
     assert rep["skin_volume_mm3"] == pytest.approx(40.0 - 3.4 * 3.4 * 1.9, rel=1e-6)
     plan = plan_fill(bodies.from_step(body), "primitive", porosity=0.7, cell_size=2, skin=0.3)
@@ -385,11 +390,7 @@ def test_a_small_stl_body_fills_to_step(tmp_path):
     body = tmp_path / "sphere.stl"
     sphere.export(body)
     out = tmp_path / "sphere.step"
-    r = run_cli("fill", "--body", body, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2, "-o", out,
-                "--json", "-q")
-    assert r.returncode == 0, r.stderr
-    rep = json.loads(r.stdout)
-    assert rep["failures"] == [] and rep["solids"] == 1 and rep["free_edges"] == 0
+    rep = fill_report("--body", body, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2, "-o", out)
     assert rep["cut_faces_off_surface"] == 0
     shape = occ_read_step(out)
     assert occ_valid(shape) and occ_volume(shape) == pytest.approx(rep["volume_mm3"], rel=2e-4)
