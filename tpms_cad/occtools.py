@@ -8,10 +8,10 @@ from typing import Iterator
 
 import numpy as np
 from OCP.BRep import BRep_Tool
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SOLID
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopLoc import TopLoc_Location
-from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Solid
+from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 
 
 def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
@@ -24,10 +24,19 @@ def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
 
 def solids(shape: TopoDS_Shape) -> list[TopoDS_Solid]:
     """Every solid of shape, in the explorer's order (a boolean's result is a compound)."""
+    return _sub_shapes(shape, TopAbs_SOLID, TopoDS.Solid)
+
+
+def shells(shape: TopoDS_Shape) -> list[TopoDS_Shell]:
+    """Every shell of shape, in the explorer's order (what sewing faces gave)."""
+    return _sub_shapes(shape, TopAbs_SHELL, TopoDS.Shell)
+
+
+def _sub_shapes(shape: TopoDS_Shape, kind, cast) -> list:
     out = []
-    exp = TopExp_Explorer(shape, TopAbs_SOLID)
+    exp = TopExp_Explorer(shape, kind)
     while exp.More():
-        out.append(TopoDS.Solid(exp.Current()))
+        out.append(cast(exp.Current()))
         exp.Next()
     return out
 

@@ -24,12 +24,10 @@ from OCP.GeomAbs import GeomAbs_Intersection
 from OCP.gp import gp_Ax2, gp_Dir, gp_Pnt, gp_Trsf, gp_Vec
 from OCP.ShapeFix import ShapeFix_Solid
 from OCP.ShapeUpgrade import ShapeUpgrade_UnifySameDomain
-from OCP.TopAbs import TopAbs_SHELL
-from OCP.TopExp import TopExp_Explorer
-from OCP.TopoDS import TopoDS, TopoDS_Shape
+from OCP.TopoDS import TopoDS_Shape
 
 from ..errors import InputError, ValidationError
-from ..occtools import solids
+from ..occtools import shells, solids
 
 if TYPE_CHECKING:
     import trimesh
@@ -224,8 +222,9 @@ def as_brep(body: Body) -> Body:
     from ..analysis.verify import volume
 
     shape = from_shape(mesh_to_shape(body.mesh), body.name).shape
-    if abs(volume(shape) - body.mesh.volume) > 1e-6 * body.mesh.volume:
-        raise InputError(f"{body.name}: its B-rep encloses {volume(shape):.6g} mm^3, the mesh {body.mesh.volume:.6g} "
+    enclosed = volume(shape)
+    if abs(enclosed - body.mesh.volume) > 1e-6 * body.mesh.volume:
+        raise InputError(f"{body.name}: its B-rep encloses {enclosed:.6g} mm^3, the mesh {body.mesh.volume:.6g} "
                          "mm^3; use STL output (-o part.stl)", param="body")
     return Body(body.name, shape, None, body.distance, body.smallest, body.mesh)
 
@@ -239,15 +238,11 @@ def mesh_to_shape(mesh: "trimesh.Trimesh", tolerance: float = 1e-6) -> TopoDS_Sh
         wire = BRepBuilderAPI_MakePolygon(points[a], points[b], points[c], True).Wire()
         sewing.Add(BRepBuilderAPI_MakeFace(wire, True).Face())
     sewing.Perform()
-    shells = []
-    explorer = TopExp_Explorer(sewing.SewedShape(), TopAbs_SHELL)
-    while explorer.More():
-        shells.append(TopoDS.Shell(explorer.Current()))
-        explorer.Next()
-    if len(shells) != 1:
-        raise InputError(f"the mesh's triangles sew into {len(shells)} shells, not one: a STEP fill takes a mesh "
+    sewn = shells(sewing.SewedShape())
+    if len(sewn) != 1:
+        raise InputError(f"the mesh's triangles sew into {len(sewn)} shells, not one: a STEP fill takes a mesh "
                          "of one closed surface (STL output takes any closed mesh)", param="body")
-    fix = ShapeFix_Solid(BRepBuilderAPI_MakeSolid(shells[0]).Solid())
+    fix = ShapeFix_Solid(BRepBuilderAPI_MakeSolid(sewn[0]).Solid())
     fix.Perform()  # orients the shell outward
     unify = ShapeUpgrade_UnifySameDomain(fix.Solid(), True, True, False)
     unify.Build()

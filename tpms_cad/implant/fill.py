@@ -126,14 +126,9 @@ def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int 
             return 0
     else:
         classifier = BRepClass3d_SolidClassifier(body.shape)
-
-        def is_inside(p) -> bool:
-            classifier.Perform(gp_Pnt(*map(float, p)), 1e-9)
-            return classifier.State() == TopAbs_IN
-
-        if any(is_inside(p) for p in points[in_lattice]):
+        if any(_state(classifier, p, 1e-9) == TopAbs_IN for p in points[in_lattice]):
             return 0
-        inside = np.array([is_inside(p) for p in points[~in_lattice]], bool)
+        inside = np.array([_state(classifier, p, 1e-9) == TopAbs_IN for p in points[~in_lattice]], bool)
     needed = math.log(MISS_CONFIDENCE) / math.log(1.0 - spec.volume_fraction)
     return int(inside.sum()) if inside.sum() >= needed else 0
 
@@ -235,15 +230,14 @@ class FillResult(BrepResult):
         }
 
 
+def _state(classifier: BRepClass3d_SolidClassifier, point, tol: float):
+    """Where point lies against the classifier's solid (TopAbs_IN / ON / OUT)."""
+    classifier.Perform(gp_Pnt(*map(float, point)), tol)
+    return classifier.State()
+
+
 def _on_surface(classifiers: list[BRepClass3d_SolidClassifier], points: np.ndarray, tol: float) -> np.ndarray:
-    on = np.zeros(len(points), bool)
-    for i, p in enumerate(points):
-        for cls in classifiers:
-            cls.Perform(gp_Pnt(*map(float, p)), tol)
-            if cls.State() == TopAbs_ON:
-                on[i] = True
-                break
-    return on
+    return np.array([any(_state(cls, p, tol) == TopAbs_ON for cls in classifiers) for p in points], bool)
 
 
 def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, int]:
