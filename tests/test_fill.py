@@ -9,12 +9,13 @@ import json
 
 import numpy as np
 import pytest
-from helpers import occ_read_step, occ_valid, occ_volume, run_cli
+from helpers import occ_free_edges, occ_read_step, occ_valid, occ_volume, run_cli
 
 from tpms_cad.errors import InputError
 from tpms_cad.implant import bodies
 from tpms_cad.implant.fill import build_fill, plan_fill
 from tpms_cad.implant.implicit import fill_mesh
+from tpms_cad.io.step import export_step
 
 POINTS = 2_000_000
 
@@ -104,11 +105,22 @@ def test_filled_cylinder_is_one_valid_closed_solid(small_cylinder):
     assert rep["deviation_points"] > 1000 and rep["deviation_max_mm"] <= 2e-3
     assert rep["cut_faces"] > 0 and rep["cut_faces_off_surface"] == 0
     shape = occ_read_step(out)
-    assert occ_valid(shape)
-    # Not 1e-6 as for lattices: the booleans' new edges carry pcurves that OCCT's STEP reader
-    # rebuilds, moving the cut faces' trims by up to ~2e-4 mm (measured -1.2e-5 relative here,
-    # up to 9e-5 without the fuzzy value); a known gap, see the issue notes.
-    assert occ_volume(shape) == pytest.approx(rep["volume_mm3"], rel=2e-4)
+    assert occ_valid(shape) and occ_free_edges(shape) == 0
+    # The booleans' curve ends are pinned to their vertices (implant.edge_ends): before that the
+    # reader closed the gaps its own way and the volume came back 1.2e-5 off.
+    assert rep["pinned_curve_ends"] > 0 and rep["largest_pinned_gap_mm"] <= plan.spec.tolerance
+    assert occ_volume(shape) == pytest.approx(rep["volume_mm3"], rel=1e-6)
+
+
+def test_filled_cylinder_survives_a_second_step_round_trip(small_cylinder, tmp_path):
+    """What the reader built, written and read again, is the same solid: nothing is left for
+    a reader to decide (unpinned, each round trip moved the volume by 4e-6 to 1.5e-5)."""
+    _, _, out, rep = small_cylinder
+    first = occ_read_step(out)
+    export_step(first, tmp_path / "again.step")
+    second = occ_read_step(tmp_path / "again.step")
+    assert occ_valid(second) and occ_free_edges(second) == 0
+    assert occ_volume(second) == pytest.approx(occ_volume(first), rel=1e-9)
 
 
 def test_filled_cylinder_volume_matches_an_independent_estimate(small_cylinder):
@@ -351,15 +363,24 @@ def test_a_mesh_becomes_a_planar_brep():
         bodies.as_brep(bodies.from_mesh(two, "two cubes"))
 
 
+def assert_step_round_trip(result, path):
+    """Written and read back by OCCT: valid, closed, the same volume to 1e-6."""
+    export_step(result.occ, path)
+    shape = occ_read_step(path)
+    assert occ_valid(shape) and occ_free_edges(shape) == 0
+    assert occ_volume(shape) == pytest.approx(result.check.volume, rel=1e-6)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("skin", [0.0, 0.5])
-def test_the_issues_cylinder(skin):
-    """Cylinder D 10 x H 5 mm, gyroid 0.7, 2 mm cells (the issue's case; ~55 s each)."""
+def test_the_issues_cylinder(skin, tmp_path):
+    """Cylinder D 10 x H 5 mm, gyroid 0.7, 2 mm cells (the issue's case; ~70 s each)."""
     plan = plan_fill(bodies.cylinder(10, 5), "gyroid", porosity=0.7, cell_size=2, skin=skin)
     result = build_fill(plan)
     assert result.failures() == []
     c = result.check
     assert c.valid and c.solids == 1 and c.free_edges == 0
+    assert_step_round_trip(result, tmp_path / "cylinder.step")
     v, _ = estimate(result.plan, lambda p, t: in_cylinder(p, 10, 5, t), gyroid, (10, 10, 5), skin)
     assert c.volume == pytest.approx(v, rel=0.005)
     pts = cut_face_points(result.occ)
@@ -377,6 +398,7 @@ def test_the_issues_tube(tmp_path):
     assert c.valid and c.solids == 1 and c.free_edges == 0
     v, _ = estimate(result.plan, lambda p, t: in_tube(p, 12, 6, 8, t), diamond, (12, 12, 8), 0.4)
     assert c.volume == pytest.approx(v, rel=0.005)
+    assert_step_round_trip(result, tmp_path / "tube.step")
 
 
 @pytest.mark.slow
@@ -393,7 +415,7 @@ def test_a_small_stl_body_fills_to_step(tmp_path):
     rep = fill_report("--body", body, "--type", "gyroid", "--porosity", 0.7, "--cell-size", 2, "-o", out)
     assert rep["cut_faces_off_surface"] == 0
     shape = occ_read_step(out)
-    assert occ_valid(shape) and occ_volume(shape) == pytest.approx(rep["volume_mm3"], rel=2e-4)
+    assert occ_valid(shape) and occ_volume(shape) == pytest.approx(rep["volume_mm3"], rel=1e-6)
     normals, offsets = sphere.face_normals, np.einsum("ij,ij->i", sphere.face_normals, sphere.triangles[:, 0])
 
     def in_polyhedron(p, t):  # convex: inside every face's plane (in chunks: 1,280 planes)

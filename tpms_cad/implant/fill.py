@@ -29,6 +29,7 @@ from ..occtools import faces, solids, triangulation
 from ..progress import Progress
 from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
 from .bodies import Body, as_brep, moved
+from .edge_ends import PinnedEnds, pin_edge_ends
 from .cut import FUZZY_SHARE, common, cut
 
 MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (booleans' time, memory)
@@ -172,6 +173,7 @@ class FillResult(BrepResult):
     dropped_pieces: list[float] = field(default_factory=list)  # volumes of floating pieces, mm^3
     cut_faces: int = 0
     cut_faces_off: int = 0  # cut faces with a sample farther than the tolerance from the body's surface
+    pinned_ends: PinnedEnds | None = None  # the boolean's curve ends moved onto their vertices
 
     @property
     def volume_fraction(self) -> float:
@@ -223,6 +225,8 @@ class FillResult(BrepResult):
             "cut_faces_off_surface": self.cut_faces_off,
             "smallest_face_area_mm2": c.smallest_face_area,
             "max_edge_tolerance_mm": c.max_edge_tolerance, "max_vertex_tolerance_mm": c.max_vertex_tolerance,
+            "pinned_curve_ends": self.pinned_ends.curves if self.pinned_ends else 0,
+            "largest_pinned_gap_mm": self.pinned_ends.largest_gap if self.pinned_ends else 0.0,
             "dropped_pieces": len(self.dropped_pieces), "dropped_piece_volume_mm3": sum(self.dropped_pieces),
             "notes": list(c.notes),
             "cells": list(self.spec.cells), "lattice_corner_mm": list(self.plan.corner),
@@ -354,7 +358,10 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     volumes = [volume(p) for p in pieces]
     keep = int(np.argmax(volumes))
     dropped = [v for i, v in enumerate(volumes) if i != keep]
-    shape = pieces[keep]
+    t2 = time.perf_counter()
+    progress.step("pinning the cut edges' ends to their vertices")
+    shape, pinned = pin_edge_ends(pieces[keep])
+    times["pin_ends"] = time.perf_counter() - t2
     t2 = time.perf_counter()
     progress.step("checking validity, deviation and the cut faces")
     placed_plan = replace(plan, spec=spec, corner=corner)
@@ -365,4 +372,4 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     return FillResult(spec, shape, check, stage_seconds=times, boxes_per_cell=lattice.boxes_per_cell,
                       max_poles=lattice.max_poles, fit_attempts=lattice.fit_attempts, fit_share=lattice.fit_share,
                       plan=placed_plan, body_volume=volume(body.shape), skin_volume=skin_volume,
-                      dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off)
+                      dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off, pinned_ends=pinned)
