@@ -190,7 +190,7 @@ def main() -> None:
         lines += _table(rows[len(main_cases):], True)
     if args.only_fills and Path(args.out).exists():  # keep the file's other tables, replace the fills'
         kept = Path(args.out).read_text().split(FILL_HEADING)[0].rstrip("\n").splitlines()
-        lines = kept + [f"Fills remade by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on "
+        lines = kept + ["", f"Fills remade by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on "
                         f"{datetime.now(timezone.utc):%Y-%m-%d}, {wall / 60:.0f} min."]
     if fill_rows:
         lines += ["", FILL_HEADING, "",

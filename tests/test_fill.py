@@ -428,3 +428,40 @@ def test_a_small_stl_body_fills_to_step(tmp_path):
 
     v, _ = estimate(Placed, in_polyhedron, gyroid, (4, 4, 4), 0.0, (-4, -4, -4))
     assert rep["volume_mm3"] == pytest.approx(v, rel=0.01)
+
+
+def test_pinning_moves_the_cut_edges_ends_onto_their_vertices_and_leaves_its_input_alone():
+    """implant.edge_ends on the raw common of the D 4 mm cylinder: the boolean's gaps (up to
+    ~1e-3 mm) are gone from the copy's B-spline ends, the input keeps them, the copy is valid."""
+    from OCP.BRep import BRep_Tool
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp, TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    from tpms_cad.api import build_brep
+    from tpms_cad.implant.bodies import moved
+    from tpms_cad.implant.cut import FUZZY_SHARE, common
+    from tpms_cad.implant.edge_ends import GAP, pin_edge_ends
+
+    def largest_3d_gap(shape):
+        worst, exp = 0.0, TopExp_Explorer(shape, TopAbs_EDGE)
+        while exp.More():
+            edge = TopoDS.Edge(exp.Current())
+            exp.Next()
+            first, last = BRep_Tool.Range_s(edge)
+            curve = BRep_Tool.Curve_s(edge, first, last)
+            for t, vertex in ((first, TopExp.FirstVertex_s(edge)), (last, TopExp.LastVertex_s(edge))):
+                worst = max(worst, curve.Value(t).Distance(BRep_Tool.Pnt_s(vertex)))
+        return worst
+
+    plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2)
+    lattice = build_brep(plan.spec)
+    raw = common(moved(lattice.occ, plan.corner), plan.body.shape, "the test's common", FUZZY_SHARE * plan.spec.tolerance)
+    before, raw_volume = largest_3d_gap(raw), occ_volume(raw)
+    assert 1e-5 < before < plan.spec.tolerance
+    pinned, counts = pin_edge_ends(raw)
+    assert counts.curves > 100 and counts.left == 0 and counts.largest_gap == pytest.approx(before, rel=0.5)
+    assert largest_3d_gap(pinned) <= GAP
+    assert largest_3d_gap(raw) == before and occ_volume(raw) == raw_volume
+    assert occ_valid(pinned) and occ_free_edges(pinned) == 0
+    assert occ_volume(pinned) == pytest.approx(raw_volume, rel=1e-3)
