@@ -149,3 +149,26 @@ def test_mesh_refuses_the_faceted_gyroid(tmp_path):
     r = run("mesh", str(step), "-o", str(tmp_path / "g.inp"))
     assert r.returncode == 1 and "elements with SICN below 0.1" in r.stderr and "nothing written" in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["faceted.step", "g.stl"]
+
+
+def test_a_gmsh_failure_is_one_line_and_writes_nothing(tmp_path, step_file, monkeypatch, capsys):
+    """gmsh raises a bare Exception when its volume mesher gives up (the diamond tube fill:
+    "PLC Error: A segment and a facet intersect at point"); `mesh` said it in a traceback."""
+    import gmsh
+
+    from tpms_cad.cli import main
+
+    _, step = _step(step_file, "gyroid", 0.7)
+    generate = gmsh.model.mesh.generate
+
+    def failing(dim=3):
+        if dim == 3:
+            raise Exception("PLC Error:  A segment and a facet intersect at point")
+        generate(dim)
+
+    monkeypatch.setattr(gmsh.model.mesh, "generate", failing)
+    out = tmp_path / "cell.inp"
+    assert main(["mesh", str(step), "-o", str(out), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "gmsh could not mesh the volume (PLC Error: A segment and a facet" in err
+    assert "nothing written" in err and not out.exists()

@@ -116,6 +116,18 @@ def _write_vtu(gmsh, path: str, tet_type: int, sicn: np.ndarray, gamma: np.ndarr
     mesh.write(path)
 
 
+def _generate(gmsh, dim: int) -> None:
+    """gmsh's mesh of dimension dim; its failure (a bare Exception, e.g. "PLC Error: A segment
+    and a facet intersect" where two faces' surface meshes cross) as one line, not a traceback."""
+    try:
+        with c_stdout_silenced():
+            gmsh.model.mesh.generate(dim)
+    except Exception as exc:
+        what = "surfaces" if dim == 2 else "volume"
+        raise ValidationError(f"gmsh could not mesh the {what} ({' '.join(str(exc).split())}); nothing written "
+                              "(a smaller --size sometimes avoids it)") from None
+
+
 def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: float | None = None,
              order: int = 1, cell_size: float | None = None, curvature: int = CURVATURE_ELEMENTS,
              min_sicn: float = MIN_SICN,
@@ -181,13 +193,12 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         gmsh.option.setNumber("Mesh.ElementOrder", 1)
         t1 = time.perf_counter()
         progress.step(f"gmsh: meshing surfaces (size {size:.3g} mm)")
-        with c_stdout_silenced():
-            gmsh.model.mesh.generate(2)
+        _generate(gmsh, 2)
         triangles = sum(len(t) for t in gmsh.model.mesh.getElements(2)[1])
         check_memory(tet_memory(solid, size, triangles), what, memory_force)
         progress.step("gmsh: meshing the volume")
+        _generate(gmsh, 3)
         with c_stdout_silenced():
-            gmsh.model.mesh.generate(3)
             if order == 2:
                 progress.step("gmsh: second-order elements")
                 gmsh.model.mesh.setOrder(2)
