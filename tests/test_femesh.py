@@ -171,4 +171,4 @@ def test_a_gmsh_failure_is_one_line_and_writes_nothing(tmp_path, step_file, monk
     assert main(["mesh", str(step), "-o", str(out), "-q"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "gmsh could not mesh the volume (PLC Error: A segment and a facet" in err
-    assert "nothing written" in err and not out.exists()
+    assert err.rstrip().endswith("nothing written") and not out.exists()

@@ -432,8 +432,12 @@ def test_a_small_stl_body_fills_to_step(tmp_path):
 
 def test_pinning_moves_the_cut_edges_ends_onto_their_vertices_and_leaves_its_input_alone():
     """implant.edge_ends on the raw common of the D 4 mm cylinder: the boolean's gaps (up to
-    ~1e-3 mm) are gone from the copy's B-spline ends, the input keeps them, the copy is valid."""
+    ~1e-3 mm) are gone from the copy's B-spline ends, 3-D curves (on the vertex) and pcurves
+    (on the vertex's foot point on the face) alike; the input keeps them; the copy is valid."""
     from OCP.BRep import BRep_Tool
+    from OCP.BRepAdaptor import BRepAdaptor_Curve2d
+    from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+    from OCP.GeomAbs import GeomAbs_BSplineCurve
     from OCP.TopAbs import TopAbs_EDGE
     from OCP.TopExp import TopExp, TopExp_Explorer
     from OCP.TopoDS import TopoDS
@@ -442,26 +446,48 @@ def test_pinning_moves_the_cut_edges_ends_onto_their_vertices_and_leaves_its_inp
     from tpms_cad.implant.bodies import moved
     from tpms_cad.implant.cut import FUZZY_SHARE, common
     from tpms_cad.implant.edge_ends import GAP, pin_edge_ends
+    from tpms_cad.occtools import faces
+
+    def ends(edge):
+        first, last = BRep_Tool.Range_s(edge)
+        return ((first, BRep_Tool.Pnt_s(TopExp.FirstVertex_s(edge))), (last, BRep_Tool.Pnt_s(TopExp.LastVertex_s(edge))))
 
     def largest_3d_gap(shape):
         worst, exp = 0.0, TopExp_Explorer(shape, TopAbs_EDGE)
         while exp.More():
             edge = TopoDS.Edge(exp.Current())
             exp.Next()
-            first, last = BRep_Tool.Range_s(edge)
-            curve = BRep_Tool.Curve_s(edge, first, last)
-            for t, vertex in ((first, TopExp.FirstVertex_s(edge)), (last, TopExp.LastVertex_s(edge))):
-                worst = max(worst, curve.Value(t).Distance(BRep_Tool.Pnt_s(vertex)))
+            curve = BRep_Tool.Curve_s(edge, *BRep_Tool.Range_s(edge))
+            worst = max([worst] + [curve.Value(t).Distance(p) for t, p in ends(edge)])
+        return worst
+
+    def largest_pcurve_end_offset(shape):
+        """How much farther a B-spline pcurve's end lies from its vertex than the vertex's foot
+        point on the face does (0 when the end is the foot point)."""
+        worst = 0.0
+        for face in faces(shape):
+            surface = BRep_Tool.Surface_s(face)
+            exp = TopExp_Explorer(face, TopAbs_EDGE)
+            while exp.More():
+                edge = TopoDS.Edge(exp.Current())
+                exp.Next()
+                pcurve = BRepAdaptor_Curve2d(edge, face)
+                if pcurve.GetType() != GeomAbs_BSplineCurve:
+                    continue
+                for t, p in ends(edge):
+                    uv = pcurve.Value(t)
+                    foot = GeomAPI_ProjectPointOnSurf(p, surface).LowerDistance()
+                    worst = max(worst, surface.Value(uv.X(), uv.Y()).Distance(p) - foot)
         return worst
 
     plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2)
     lattice = build_brep(plan.spec)
     raw = common(moved(lattice.occ, plan.corner), plan.body.shape, "the test's common", FUZZY_SHARE * plan.spec.tolerance)
-    before, raw_volume = largest_3d_gap(raw), occ_volume(raw)
-    assert 1e-5 < before < plan.spec.tolerance
+    gap, offset, raw_volume = largest_3d_gap(raw), largest_pcurve_end_offset(raw), occ_volume(raw)
+    assert 1e-5 < gap < plan.spec.tolerance and offset > 1e-5
     pinned, counts = pin_edge_ends(raw)
-    assert counts.curves > 100 and counts.left == 0 and counts.largest_gap == pytest.approx(before, rel=0.5)
-    assert largest_3d_gap(pinned) <= GAP
-    assert largest_3d_gap(raw) == before and occ_volume(raw) == raw_volume
+    assert counts.ends > 100 and counts.left == 0 and counts.largest_gap == pytest.approx(gap, rel=0.5)
+    assert largest_3d_gap(pinned) <= GAP and largest_pcurve_end_offset(pinned) < 1e-7
+    assert largest_3d_gap(raw) == gap and largest_pcurve_end_offset(raw) == offset and occ_volume(raw) == raw_volume
     assert occ_valid(pinned) and occ_free_edges(pinned) == 0
     assert occ_volume(pinned) == pytest.approx(raw_volume, rel=1e-3)

@@ -9,9 +9,10 @@ from typing import Iterator
 import numpy as np
 from OCP.BRep import BRep_Tool
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID
-from OCP.TopExp import TopExp_Explorer
+from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
+from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
 
 
 def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
@@ -30,6 +31,14 @@ def solids(shape: TopoDS_Shape) -> list[TopoDS_Solid]:
 def shells(shape: TopoDS_Shape) -> list[TopoDS_Shell]:
     """Every shell of shape, in the explorer's order (what sewing faces gave)."""
     return _sub_shapes(shape, TopAbs_SHELL, TopoDS.Shell)
+
+
+def edge_face_map(shape: TopoDS_Shape) -> EdgeFaceMap:
+    """Each distinct edge (FindKey(i)) with the faces it bounds (FindFromIndex(i); a seam
+    edge's face twice)."""
+    amap = EdgeFaceMap()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, amap)
+    return amap
 
 
 def _sub_shapes(shape: TopoDS_Shape, kind, cast) -> list:

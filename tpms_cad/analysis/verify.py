@@ -15,14 +15,13 @@ from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepCheck import BRepCheck_Analyzer
 from OCP.BRepGProp import BRepGProp
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
-from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
 from OCP.GeomAbs import GeomAbs_Plane
 from OCP.GProp import GProp_GProps
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
-from OCP.TopExp import TopExp, TopExp_Explorer
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
+from OCP.TopExp import TopExp_Explorer
 
 from ..field.surfaces import Surface
-from ..occtools import faces, max_tolerance, triangles, triangulation
+from ..occtools import edge_face_map, faces, max_tolerance, triangles, triangulation
 from ..spec import Planes
 
 
@@ -63,8 +62,7 @@ def _surface_kind(face) -> str:
 
 def free_edge_count(shape) -> int:
     """Edges bordered by fewer than two faces (a closed shell has none)."""
-    amap = EdgeFaceMap()
-    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, amap)
+    amap = edge_face_map(shape)
     free = 0
     for i in range(1, amap.Extent() + 1):
         if amap.FindFromIndex(i).Size() < 2:

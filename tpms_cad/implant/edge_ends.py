@@ -20,80 +20,106 @@ from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Curve
 from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
 from OCP.BRepLib import BRepLib_ValidateEdge
-from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
 from OCP.Geom import Geom_BSplineCurve
 from OCP.Geom2d import Geom2d_BSplineCurve
 from OCP.Geom2dAdaptor import Geom2dAdaptor_Curve
 from OCP.GeomAdaptor import GeomAdaptor_Surface
 from OCP.gp import gp_Pnt2d
 from OCP.ShapeAnalysis import ShapeAnalysis_Surface
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_FORWARD
+from OCP.TopAbs import TopAbs_FORWARD
 from OCP.TopExp import TopExp
 from OCP.TopLoc import TopLoc_Location
-from OCP.TopoDS import TopoDS, TopoDS_Shape
+from OCP.TopoDS import TopoDS, TopoDS_Edge, TopoDS_Face, TopoDS_Shape
 
-GAP = 1e-9  # mm: a curve end this far from its vertex (or its projection) is left alone
+from ..occtools import edge_face_map
+
+GAP = 1e-9  # mm: a curve end this close to its target is left alone
 
 
 @dataclass
 class PinnedEnds:
     """What pin_edge_ends changed: for the report and the tests."""
-    curves: int  # 3-D curves and pcurves whose end poles were moved
-    largest_gap: float  # mm, the largest end moved
-    left: int  # ends off their vertex on a curve that is not a B-spline (not moved)
+    ends: int = 0  # curve ends (of 3-D curves and pcurves) moved onto their vertex
+    largest_gap: float = 0.0  # mm, the farthest an end was moved (in 3-D)
+    left: int = 0  # ends off their vertex that were not moved (not a B-spline, or no safe target)
 
 
-def pin_edge_ends(shape) -> tuple[TopoDS_Shape, PinnedEnds]:
+class _Face:
+    """A face as pcurves see it: FORWARD (BRep_Tool reverses a seam's pcurves on a REVERSED
+    face, BRep_Builder does not), its surface and one projector, made once per face."""
+
+    def __init__(self, face: TopoDS_Face):
+        self.face = TopoDS.Face(face.Oriented(TopAbs_FORWARD))
+        self.surface = BRep_Tool.Surface_s(self.face)
+        self.adaptor = GeomAdaptor_Surface(self.surface)
+        self.projector = ShapeAnalysis_Surface(self.surface)
+
+
+def pin_edge_ends(shape: TopoDS_Shape) -> tuple[TopoDS_Shape, PinnedEnds]:
     """A copy of shape with every B-spline curve end that is off its vertex moved onto it, and
     the edge tolerances grown to cover the move. The copy is of the topology only: the moved
     curves are new objects, so shape (and a body it shares edges with) is left as it was."""
     shape = BRepBuilderAPI_Copy(shape, False, False).Shape()
-    edge_faces = EdgeFaceMap()
-    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, edge_faces)
+    edge_faces = edge_face_map(shape)
     builder = BRep_Builder()
-    counts = PinnedEnds(0, 0.0, 0)
+    counts = PinnedEnds()
+    faces: dict[int, list[_Face]] = {}  # by hash: the distinct faces seen so far
     for i in range(1, edge_faces.Extent() + 1):
         edge = TopoDS.Edge(edge_faces.FindKey(i).Oriented(TopAbs_FORWARD))
         if BRep_Tool.Degenerated_s(edge):
             continue
         ends = [(BRep_Tool.Pnt_s(v), BRep_Tool.Tolerance_s(v)) for v in (TopExp.FirstVertex_s(edge), TopExp.LastVertex_s(edge))]
-        moved_faces = []
-        if _pin_curve(edge, ends, builder, counts):
-            moved_faces.append(None)
-        seen: list = []
-        for face in edge_faces.FindFromIndex(i):
-            face = TopoDS.Face(face)
-            if any(face.IsSame(f) for f in seen):
-                continue
-            seen.append(face)
-            if _pin_pcurves(edge, face, ends, builder, counts):
-                moved_faces.append(face)
-        if moved_faces:
-            _cover(edge, edge_faces.FindFromIndex(i), builder)
+        own_faces = _distinct(edge_faces.FindFromIndex(i), faces)
+        moved = _pin_curve(edge, ends, builder, counts)
+        for face in own_faces:
+            moved = _pin_pcurves(edge, face, ends, builder, counts) or moved
+        if moved:
+            _cover(edge, own_faces, builder, counts)
     return shape, counts
 
 
+def _distinct(face_list, cache: dict[int, list[_Face]]) -> list[_Face]:
+    """The distinct faces of an edge (a seam's face is listed twice), each made once."""
+    out: list[_Face] = []
+    for face in face_list:
+        bucket = cache.setdefault(hash(face.TShape()), [])
+        known = next((f for f in bucket if f.face.IsSame(face)), None)
+        if known is None:
+            known = _Face(TopoDS.Face(face))
+            bucket.append(known)
+        if all(known is not f for f in out):
+            out.append(known)
+    return out
+
+
 def _pinned(curve, first: float, last: float, targets, distance, cls, counts: PinnedEnds):
-    """A copy of curve cut to [first, last] with its end poles on targets, or None when both
-    ends are already there (or it is no B-spline: then counted as left)."""
-    gaps = [distance(curve.Value(t), p) for t, p in zip((first, last), targets)]
-    if max(gaps) <= GAP:
+    """A copy of curve cut to [first, last] with its end poles on targets (a target None: that
+    end is not moved), or None when nothing moved; ends that could not be moved count as left."""
+    gaps = [distance(curve.Value(t), p) if p is not None else 0.0 for t, p in zip((first, last), targets)]
+    wanted = [gap > GAP for gap in gaps]
+    counts.left += sum(1 for t, p in zip((first, last), targets) if p is None)
+    if not any(wanted):
         return None
     if not isinstance(curve, cls):
-        counts.left += 1
+        counts.left += sum(wanted)
         return None
     pinned = curve.Copy()
+    if pinned.IsPeriodic():  # a periodic curve's first pole is not its end
+        pinned.SetNotPeriodic()
     if first > pinned.FirstParameter() or last < pinned.LastParameter():
         pinned.Segment(first, last)
-    for index, point, gap in ((1, targets[0], gaps[0]), (pinned.NbPoles(), targets[1], gaps[1])):
-        if gap > GAP:
+    for index, point, move in ((1, targets[0], wanted[0]), (pinned.NbPoles(), targets[1], wanted[1])):
+        if move:
             pinned.SetPole(index, point)
-    counts.curves += 1
+    if any(move and distance(pinned.Value(t), p) > GAP for t, p, move in zip((first, last), targets, wanted)):
+        counts.left += sum(wanted)  # the pole was not the end after all: leave the curve as it was
+        return None
+    counts.ends += sum(wanted)
     counts.largest_gap = max(counts.largest_gap, max(gaps))
     return pinned
 
 
-def _pin_curve(edge, ends, builder: BRep_Builder, counts: PinnedEnds) -> bool:
+def _pin_curve(edge: TopoDS_Edge, ends, builder: BRep_Builder, counts: PinnedEnds) -> bool:
     location = TopLoc_Location()
     first, last = BRep_Tool.Range_s(edge)
     curve = BRep_Tool.Curve_s(edge, location, first, last)
@@ -109,62 +135,68 @@ def _pin_curve(edge, ends, builder: BRep_Builder, counts: PinnedEnds) -> bool:
     return True
 
 
-def _pin_pcurves(edge, face, ends, builder: BRep_Builder, counts: PinnedEnds) -> bool:
+def _pin_pcurves(edge: TopoDS_Edge, face: _Face, ends, builder: BRep_Builder, counts: PinnedEnds) -> bool:
     """The edge's pcurve(s) on face with their ends on the vertices' projections onto it."""
-    surface = BRep_Tool.Surface_s(face)
-    projector = ShapeAnalysis_Surface(surface)
-    first, last = BRep_Tool.Range_s(edge, face)
-    sides = [edge] + ([TopoDS.Edge(edge.Reversed())] if BRep_Tool.IsClosed_s(edge, face) else [])
-    curves, changed = [], False
-    for side in sides:
-        curve = BRep_Tool.CurveOnSurface_s(side, face, first, last)
-        targets = [_projection(surface, projector, curve.Value(t), *end) for t, end in zip((first, last), ends)]
-        if None in targets:  # a vertex farther from the face than its tolerance: leave it to the checks
-            curves.append(curve)
-            continue
-        pinned = _pinned(curve, first, last, targets, lambda a, b: a.Distance(b), Geom2d_BSplineCurve, counts)
-        curves.append(curve if pinned is None else pinned)
-        changed |= pinned is not None
+    first, last = BRep_Tool.Range_s(edge, face.face)
+    sides = [edge] + ([TopoDS.Edge(edge.Reversed())] if BRep_Tool.IsClosed_s(edge, face.face) else [])
+    curves = [BRep_Tool.CurveOnSurface_s(side, face.face, first, last) for side in sides]
+    if any(c is None for c in curves):  # no stored pcurve (a plane's is made on the fly): nothing to pin
+        return False
+    on_surface = lambda a, b: face.surface.Value(a.X(), a.Y()).Distance(face.surface.Value(b.X(), b.Y()))
+    changed = False
+    for k, curve in enumerate(curves):
+        targets = [_projection(face, curve.Value(t), *end) for t, end in zip((first, last), ends)]
+        pinned = _pinned(curve, first, last, targets, on_surface, Geom2d_BSplineCurve, counts)
+        if pinned is not None:
+            curves[k], changed = pinned, True
     if not changed:
         return False
     tolerance = BRep_Tool.Tolerance_s(edge)
     if len(curves) == 2:
-        builder.UpdateEdge(edge, curves[0], curves[1], face, tolerance)
+        builder.UpdateEdge(edge, curves[0], curves[1], face.face, tolerance)
     else:
-        builder.UpdateEdge(edge, curves[0], face, tolerance)
-    builder.Range(edge, face, first, last)
+        builder.UpdateEdge(edge, curves[0], face.face, tolerance)
+    builder.Range(edge, face.face, first, last)
     return True
 
 
-def _projection(surface, projector: ShapeAnalysis_Surface, near: gp_Pnt2d, point, tolerance: float) -> gp_Pnt2d | None:
-    """(u, v) of point's projection onto surface, in the period of near; None when it lies
-    farther off than the vertex's tolerance (that end is then not moved)."""
-    uv = projector.NextValueOfUV(near, point, GAP, -1.0)
+def _projection(face: _Face, near: gp_Pnt2d, point, tolerance: float) -> gp_Pnt2d | None:
+    """(u, v) of point's projection onto the face's surface, in the period of near; None when
+    it lies farther off than the vertex's tolerance, or farther from near in (u, v) than a few
+    tolerances span (at a pole or an apex u is arbitrary, and a jump would open the wire)."""
+    uv = face.projector.NextValueOfUV(near, point, GAP, -1.0)
     u, v = uv.X(), uv.Y()
+    surface = face.surface
     if surface.IsUPeriodic():
         u += round((near.X() - u) / surface.UPeriod()) * surface.UPeriod()
     if surface.IsVPeriodic():
         v += round((near.Y() - v) / surface.VPeriod()) * surface.VPeriod()
     if surface.Value(u, v).Distance(point) > tolerance:
         return None
+    reach = 10 * tolerance  # UResolution is the bound at the surface's fastest point: measured 3x short on a chart
+    if abs(u - near.X()) > face.adaptor.UResolution(reach) or abs(v - near.Y()) > face.adaptor.VResolution(reach):
+        return None
     return gp_Pnt2d(u, v)
 
 
-def _cover(edge, faces, builder: BRep_Builder) -> None:
+def _cover(edge: TopoDS_Edge, faces: list[_Face], builder: BRep_Builder, counts: PinnedEnds) -> None:
     """Grow the edge's tolerance (and its vertices') to its curves' largest distance apart."""
     tolerance = BRep_Tool.Tolerance_s(edge)
     reference = BRepAdaptor_Curve(edge)
     for face in faces:
-        face = TopoDS.Face(face)
-        first, last = BRep_Tool.Range_s(edge, face)
-        surface = GeomAdaptor_Surface(BRep_Tool.Surface_s(face))
-        sides = [edge] + ([TopoDS.Edge(edge.Reversed())] if BRep_Tool.IsClosed_s(edge, face) else [])
+        first, last = BRep_Tool.Range_s(edge, face.face)
+        sides = [edge] + ([TopoDS.Edge(edge.Reversed())] if BRep_Tool.IsClosed_s(edge, face.face) else [])
         for side in sides:  # (BRepAdaptor_Curve(edge, face) carries no curve on a plane)
-            pcurve = Geom2dAdaptor_Curve(BRep_Tool.CurveOnSurface_s(side, face, first, last), first, last)
-            check = BRepLib_ValidateEdge(reference, Adaptor3d_CurveOnSurface(pcurve, surface), True)
+            pcurve = BRep_Tool.CurveOnSurface_s(side, face.face, first, last)
+            if pcurve is None:
+                continue
+            check = BRepLib_ValidateEdge(reference, Adaptor3d_CurveOnSurface(Geom2dAdaptor_Curve(pcurve, first, last),
+                                                                             face.adaptor), True)
             check.Process()
-            if check.IsDone():
-                tolerance = max(tolerance, check.GetMaxDistance())
+            if not check.IsDone():
+                counts.left += 1  # unmeasured: the checks that follow (BRepCheck) judge the edge
+                continue
+            tolerance = max(tolerance, check.GetMaxDistance())
     builder.UpdateEdge(edge, tolerance)
     for vertex in (TopExp.FirstVertex_s(edge), TopExp.LastVertex_s(edge)):
         builder.UpdateVertex(vertex, tolerance)

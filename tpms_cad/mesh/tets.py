@@ -116,16 +116,14 @@ def _write_vtu(gmsh, path: str, tet_type: int, sicn: np.ndarray, gamma: np.ndarr
     mesh.write(path)
 
 
-def _generate(gmsh, dim: int) -> None:
-    """gmsh's mesh of dimension dim; its failure (a bare Exception, e.g. "PLC Error: A segment
+def _gmsh_step(what: str, step) -> None:
+    """One of gmsh's meshing steps; its failure (a bare Exception, e.g. "PLC Error: A segment
     and a facet intersect" where two faces' surface meshes cross) as one line, not a traceback."""
     try:
         with c_stdout_silenced():
-            gmsh.model.mesh.generate(dim)
+            step()
     except Exception as exc:
-        what = "surfaces" if dim == 2 else "volume"
-        raise ValidationError(f"gmsh could not mesh the {what} ({' '.join(str(exc).split())}); nothing written "
-                              "(a smaller --size sometimes avoids it)") from None
+        raise ValidationError(f"gmsh could not mesh {what} ({' '.join(str(exc).split())}); nothing written") from None
 
 
 def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: float | None = None,
@@ -193,15 +191,14 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         gmsh.option.setNumber("Mesh.ElementOrder", 1)
         t1 = time.perf_counter()
         progress.step(f"gmsh: meshing surfaces (size {size:.3g} mm)")
-        _generate(gmsh, 2)
+        _gmsh_step("the surfaces", lambda: gmsh.model.mesh.generate(2))
         triangles = sum(len(t) for t in gmsh.model.mesh.getElements(2)[1])
         check_memory(tet_memory(solid, size, triangles), what, memory_force)
         progress.step("gmsh: meshing the volume")
-        _generate(gmsh, 3)
-        with c_stdout_silenced():
-            if order == 2:
-                progress.step("gmsh: second-order elements")
-                gmsh.model.mesh.setOrder(2)
+        _gmsh_step("the volume", lambda: gmsh.model.mesh.generate(3))
+        if order == 2:
+            progress.step("gmsh: second-order elements")
+            _gmsh_step("second-order elements", lambda: gmsh.model.mesh.setOrder(2))
         times["mesh"] = time.perf_counter() - t1
 
         etypes, etags, enodes = gmsh.model.mesh.getElements(3)
