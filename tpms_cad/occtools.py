@@ -1,5 +1,5 @@
-"""Reading OCC shapes as Python data: faces and solids in explorer order, a meshed face's
-triangulation as arrays, the largest tolerance; and running a boolean on lists of shapes. The check (analysis.verify), the renders (io.preview) and the STEP
+"""Reading OCC shapes as Python data: faces and solids in explorer order, the faces of each
+edge, a meshed face's triangulation as arrays, the largest tolerance; and running a boolean on lists of shapes. The check (analysis.verify), the renders (io.preview) and the STEP
 writer (io.step) all need them."""
 
 from __future__ import annotations

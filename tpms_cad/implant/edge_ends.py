@@ -137,10 +137,8 @@ def _pin_curve(edge: TopoDS_Edge, ends, builder: BRep_Builder, counts: PinnedEnd
 
 def _pin_pcurves(edge: TopoDS_Edge, face: _Face, ends, builder: BRep_Builder, counts: PinnedEnds) -> bool:
     """The edge's pcurve(s) on face with their ends on the vertices' projections onto it."""
-    first, last = BRep_Tool.Range_s(edge, face.face)
-    sides = [edge] + ([TopoDS.Edge(edge.Reversed())] if BRep_Tool.IsClosed_s(edge, face.face) else [])
-    curves = [BRep_Tool.CurveOnSurface_s(side, face.face, first, last) for side in sides]
-    if any(c is None for c in curves):  # no stored pcurve (a plane's is made on the fly): nothing to pin
+    first, last, curves = _pcurves(edge, face)
+    if any(c is None for c in curves):
         return False
     on_surface = lambda a, b: face.surface.Value(a.X(), a.Y()).Distance(face.surface.Value(b.X(), b.Y()))
     changed = False
@@ -158,6 +156,13 @@ def _pin_pcurves(edge: TopoDS_Edge, face: _Face, ends, builder: BRep_Builder, co
         builder.UpdateEdge(edge, curves[0], face.face, tolerance)
     builder.Range(edge, face.face, first, last)
     return True
+
+
+def _pcurves(edge: TopoDS_Edge, face: _Face) -> tuple[float, float, list]:
+    """The edge's range on face and its pcurve there, two on a seam (FORWARD's first)."""
+    first, last = BRep_Tool.Range_s(edge, face.face)
+    sides = [edge] + ([TopoDS.Edge(edge.Reversed())] if BRep_Tool.IsClosed_s(edge, face.face) else [])
+    return first, last, [BRep_Tool.CurveOnSurface_s(side, face.face, first, last) for side in sides]
 
 
 def _projection(face: _Face, near: gp_Pnt2d, point, tolerance: float) -> gp_Pnt2d | None:
@@ -184,10 +189,8 @@ def _cover(edge: TopoDS_Edge, faces: list[_Face], builder: BRep_Builder, counts:
     tolerance = BRep_Tool.Tolerance_s(edge)
     reference = BRepAdaptor_Curve(edge)
     for face in faces:
-        first, last = BRep_Tool.Range_s(edge, face.face)
-        sides = [edge] + ([TopoDS.Edge(edge.Reversed())] if BRep_Tool.IsClosed_s(edge, face.face) else [])
-        for side in sides:  # (BRepAdaptor_Curve(edge, face) carries no curve on a plane)
-            pcurve = BRep_Tool.CurveOnSurface_s(side, face.face, first, last)
+        first, last, curves = _pcurves(edge, face)
+        for pcurve in curves:  # (BRepAdaptor_Curve(edge, face) carries no curve on a plane)
             if pcurve is None:
                 continue
             check = BRepLib_ValidateEdge(reference, Adaptor3d_CurveOnSurface(Geom2dAdaptor_Curve(pcurve, first, last),
