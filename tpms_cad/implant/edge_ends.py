@@ -41,7 +41,7 @@ class PinnedEnds:
     """What pin_edge_ends changed: for the report and the tests."""
     ends: int = 0  # curve ends (of 3-D curves and pcurves) moved onto their vertex
     largest_gap: float = 0.0  # mm, the farthest an end was moved (in 3-D)
-    left: int = 0  # ends off their vertex that were not moved (not a B-spline, or no safe target)
+    left: int = 0  # ends not moved (not a B-spline, or no safe target), and pcurves whose distance could not be measured
 
 
 class _Face:
@@ -97,7 +97,7 @@ def _pinned(curve, first: float, last: float, targets, distance, cls, counts: Pi
     end is not moved), or None when nothing moved; ends that could not be moved count as left."""
     gaps = [distance(curve.Value(t), p) if p is not None else 0.0 for t, p in zip((first, last), targets)]
     wanted = [gap > GAP for gap in gaps]
-    counts.left += sum(1 for t, p in zip((first, last), targets) if p is None)
+    counts.left += sum(p is None for p in targets)
     if not any(wanted):
         return None
     if not isinstance(curve, cls):
