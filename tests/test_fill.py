@@ -154,6 +154,53 @@ def test_fill_api_takes_a_build123d_solid():
     assert part.volume == pytest.approx(v, rel=0.005)
 
 
+def _box(lo, hi):
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
+    from OCP.gp import gp_Pnt
+
+    return BRepPrimAPI_MakeBox(gp_Pnt(*lo), gp_Pnt(*hi)).Shape()
+
+
+def test_hollowing_adds_each_pore_as_a_void_and_cuts_when_a_pore_holds_an_island():
+    """fill._hollowed on boxes: pores lying in the skin's inset become voids of the body (no
+    boolean; one valid solid, a shell per pore), and a pore that holds an island of material
+    (two shells) goes to OCCT's cut, which leaves the island as a second solid."""
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
+    from OCP.BRep import BRep_Builder
+    from OCP.TopoDS import TopoDS_Compound
+
+    from tpms_cad.implant.fill import _hollowed
+    from tpms_cad.occtools import shells, solids
+    from tpms_cad.progress import Progress
+
+    body = bodies.box(10, 10, 10)
+    region = body.inset(1.0)
+    pores, builder = TopoDS_Compound(), BRep_Builder()
+    builder.MakeCompound(pores)
+    for lo, hi in (((2, 2, 2), (3, 3, 3)), ((5, 5, 5), (7, 7, 7))):
+        builder.Add(pores, _box(lo, hi))
+    voided = _hollowed(body, pores, region, 1.0, 1e-5, Progress.quiet())
+    assert type(voided).__name__ == "TopoDS_Solid" and len(shells(voided)) == 3
+    assert occ_valid(voided) and occ_free_edges(voided) == 0
+    assert occ_volume(voided) == pytest.approx(1000 - 1 - 8, rel=1e-12)
+    island = BRepAlgoAPI_Cut(_box((2, 2, 2), (8, 8, 8)), _box((4, 4, 4), (6, 6, 6))).Shape()
+    cut = _hollowed(body, island, region, 1.0, 1e-5, Progress.quiet())
+    assert sorted(round(occ_volume(p), 9) for p in solids(cut)) == [8.0, 1000 - 216]
+
+
+def test_a_skinned_fill_covers_only_the_skins_inside():
+    """With a skin t the lattice covers the body's box less t / 2 on every side (it only meets the
+    skin's inside): a 12.2 mm box with a 0.4 mm skin takes 4 cells of 3 mm, not 5; without a
+    skin it is covered with CUT_MARGIN to spare (5)."""
+    from tpms_cad.implant.fill import CUT_MARGIN
+
+    for skin, cells in ((0.4, 4), (0.0, 5)):
+        plan = plan_fill(bodies.box(12.2, 12.2, 5), "gyroid", porosity=0.7, cell_size=3, skin=skin)
+        assert plan.spec.cells[:2] == (cells, cells)
+        margin = skin / 2 if skin else -CUT_MARGIN * 3
+        assert plan.corner[0] <= margin + 1e-12 and plan.corner[0] + 3 * cells >= 12.2 - margin - 1e-12
+
+
 def test_face_limit_is_estimated_first():
     with pytest.raises(InputError, match=r"needs about \d+ faces \(\d+ per cell\), more than the limit of 500"):
         plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2, max_faces=500)

@@ -16,32 +16,41 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from OCP.BRep import BRep_Builder
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
 from OCP.BRepClass3d import BRepClass3d_SolidClassifier
+from OCP.BRepLib import BRepLib
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_BSplineSurface
 from OCP.gp import gp_Pnt
 from OCP.TopAbs import TopAbs_IN, TopAbs_ON
+from OCP.TopoDS import TopoDS, TopoDS_Shape
 
 from ..analysis.verify import BrepCheck, check_brep, judge, level_set_distance, volume
 from ..api import BrepResult, build_brep
 from ..errors import InputError, ValidationError
-from ..occtools import faces, solids, triangulation
+from ..occtools import faces, shells, solids, triangulation
 from ..progress import Progress
 from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
 from .bodies import Body, as_brep, moved
 from .edge_ends import PinnedEnds, pin_edge_ends
 from .cut import FUZZY_SHARE, common, cut
+from .placement import clear_corner, face_extremes
 
 MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (booleans' time, memory)
 # Without a skin the body's surface must stay this far (x cell size) inside the lattice's box:
 # a cylinder touching the box's side planes (D 4 mm in 2 x 2 cells of 2 mm) left OCCT's
-# common with nothing at all. (With a skin the lattice is cut by the skin's inside, which
-# keeps clear of the box by three quarters of the skin.)
+# common with nothing at all. With a skin the lattice only meets the skin's inside (the body
+# shrunk by the skin t), so it covers that with t / 2 to spare (see covering_margin).
 CUT_MARGIN = 0.02
 FILL_FRACTION_ERROR = 0.02  # |lattice volume fraction inside the body - target| a fill may have
 SHARE_SAMPLES = 4096  # random points of the body's box that test whether it lies in a pore
 MISS_CONFIDENCE = 1e-6  # chance that a body overlapping the lattice by its volume fraction shows no sample in it
-RETRY_SHIFTS = ((0.137, 0.071, 0.053), (0.291, 0.183, 0.117))  # x cell size: placements after a lost lattice
+# Placements (x cell size) tried after a lost lattice (default origin only). The first is small,
+# so the recounted cells are usually the same and the lattice already built is cut again: the
+# diamond tube's lattice (3 mm cells) is lost at its centred corner and 0.004 L off it, kept
+# 0.014 L off (and 0.033 L, 0.05 L off); the radius of the skin's inside moved by 1e-3 mm did not help.
+RETRY_SHIFTS = ((0.0137, 0.0071, 0.0053), (0.137, 0.071, 0.053), (0.291, 0.183, 0.117))
 
 
 @dataclass
@@ -54,6 +63,7 @@ class FillPlan:
     skin: float
     faces_estimate: int
     origin_given: bool = False  # the user placed the lattice (no shifted retries)
+    region: TopoDS_Shape | None = None  # what the lattice is cut to (the body, or the skin's inside)
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
@@ -79,7 +89,7 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
                       f"half the thinnest part of the body {body.name}, {thinnest:.4g} mm, less 10 x tolerance")
     if isinstance(max_faces, bool) or not isinstance(max_faces, int) or max_faces < 1:
         raise InputError(f"max_faces must be a whole number of at least 1, got {max_faces!r}", param="max_faces")
-    corner, cells = lattice_box(lo, hi, cell_size, origin, margin=0.0 if skin else CUT_MARGIN * cell_size)
+    corner, cells = lattice_box(lo, hi, cell_size, origin, covering_margin(skin, cell_size))
     if stl_resolution is not None:  # the cell count is the B-rep's business; the grid is the mesh's
         from ..mesh.capped import check_resolution
         from .implicit import check_grid
@@ -90,24 +100,39 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         raise InputError(f"{body.name} is a triangle mesh: a skin on it is made in STL output (-o part.stl); "
                          "OCCT cannot offset a faceted body for a STEP skin" if body.mesh is not None else
                          f"{body.name} has no inward offset for a skin", param="skin")
-    if max(cells) > MAX_CELLS:
-        raise InputError(f"filling {body.name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
-                         f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
-                         param="cell_size")
+    skeleton = build_skeleton(cell)  # one cell's: its charts, and its cut planes
+    per_cell = len(skeleton.charts) + 6
+    estimate = _checked_size(body.name, cells, per_cell, cell_size, max_faces)  # before any heavy work
+    region = None  # what the lattice is cut to: the body, or the skin's inside
+    if body.shape is not None:
+        region = body.inset(skin) if skin else body.shape
+        if origin is None:  # the default placement, moved off near-tangent cut planes (placement.py)
+            fractions = skeleton.planes[:-1] / skeleton.planes[-1]
+            moved_corner = clear_corner(corner, face_extremes(region), cell_size, fractions)
+            corner, cells = lattice_box(lo, hi, cell_size, np.array(moved_corner), covering_margin(skin, cell_size))
+            estimate = _checked_size(body.name, cells, per_cell, cell_size, max_faces)
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
-    per_cell = len(build_skeleton(spec).charts) + 6
-    estimate = per_cell * math.prod(cells)
-    if estimate > max_faces:
-        raise InputError(f"filling {body.name} with {spec.cells_label} cells of {cell_size:g} mm needs about "
-                         f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
-                         "bigger cells, or STL output (-o part.stl)", param="cell_size")
     body = as_brep(body)
     inside = points_inside_missing_lattice(body, spec, corner)
     if inside:
         raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
                          "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
                          param="origin")
-    return FillPlan(body, spec, corner, skin, estimate, origin is not None)
+    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region)
+
+
+def _checked_size(name: str, cells, per_cell: int, cell_size: float, max_faces: int) -> int:
+    """The face estimate of a lattice of `cells`, refused past MAX_CELLS or max_faces."""
+    if max(cells) > MAX_CELLS:
+        raise InputError(f"filling {name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
+                         f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
+                         param="cell_size")
+    estimate = per_cell * math.prod(cells)
+    if estimate > max_faces:
+        raise InputError(f"filling {name} with {'x'.join(map(str, cells))} cells of {cell_size:g} mm needs about "
+                         f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
+                         "bigger cells, or STL output (-o part.stl)", param="cell_size")
+    return estimate
 
 
 def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> int:
@@ -132,6 +157,13 @@ def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int 
         inside = np.array([_state(classifier, p, 1e-9) == TopAbs_IN for p in points[~in_lattice]], bool)
     needed = math.log(MISS_CONFIDENCE) / math.log(1.0 - spec.volume_fraction)
     return int(inside.sum()) if inside.sum() >= needed else 0
+
+
+def covering_margin(skin: float, cell_size: float) -> float:
+    """How far the lattice's box reaches past the body's box: CUT_MARGIN without a skin; with
+    one, -skin / 2 (the skin's inside, t within the body, is covered with t / 2 to spare), so
+    the lattice's caps stay clear of the inside's faces."""
+    return -skin / 2 if skin else CUT_MARGIN * cell_size
 
 
 def lattice_box(lo: np.ndarray, hi: np.ndarray, cell_size: float, origin, margin: float
@@ -285,23 +317,58 @@ def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, in
     return check, cut_faces, cut_off
 
 
-def _cut(placed, body: Body, t: float, fuzzy: float, progress: Progress) -> tuple:
-    """(result, skin volume, the surfaces cut faces lie on, the lattice's share of the region it fills).
+def _lattice_part(placed, region, region_volume: float, fuzzy: float, skin: float, progress: Progress) -> tuple:
+    """(the part of the lattice the body keeps, the lattice's share of the region it fills).
 
-    No skin: lattice ∩ body. A skin: body − (inset − lattice), i.e. the body hollowed by the
-    pores of the lattice inside the skin's inset: the inset and the body never touch (t apart),
-    so no two operands share a face, and the second cut meets nothing but whole faces."""
-    if not t:
+    No skin: lattice ∩ body (region: the body). A skin: the pores, inset − lattice (region: the
+    skin's inset), which the body is hollowed by afterwards (_hollowed); the share is known
+    after this first boolean, so a placement that lost the lattice costs one boolean, not two."""
+    if not skin:
         progress.step("cutting the lattice to the body (OCCT boolean)")
-        result = common(placed, body.shape, "cutting the lattice to the body", fuzzy)
-        return result, 0.0, [body.shape], volume(result) / volume(body.shape)
-    inner = body.inset(t)
+        part = common(placed, region, "cutting the lattice to the body", fuzzy)
+        return part, volume(part) / region_volume
     progress.step("cutting the lattice out of the skin's inside (OCCT boolean)")
-    pores = cut(inner, placed, "cutting the lattice out of the skin's inside", fuzzy)
-    inner_volume = volume(inner)
+    part = cut(region, placed, "cutting the lattice out of the skin's inside", fuzzy)
+    return part, 1.0 - volume(part) / region_volume
+
+
+def _hollowed(body: Body, pores, region, t: float, fuzzy: float, progress: Progress):
+    """body − pores, the pores lying in the skin's inset (region), t inside the body.
+
+    No face of one meets the other, so the result is the body's shells with each pore's shell
+    added, reversed, as a void: OCCT's cut does just that, in 28 s on the diamond tube (3,500
+    faces). It is still the route when a pore is not one shell (a lattice island inside it)
+    or the inset's surface comes closer to the body's than half the skin."""
     progress.step("hollowing the body by the pores")
-    result = cut(body.shape, pores, "hollowing the body by the pores", fuzzy)
-    return result, volume(body.shape) - inner_volume, [body.shape, inner], 1.0 - volume(pores) / inner_volume
+    pore_solids = solids(pores)
+    if all(len(shells(p)) == 1 for p in pore_solids) and _surfaces_apart(body.shape, region) > 0.5 * t:
+        maker = BRepBuilderAPI_MakeSolid()
+        for shell in shells(body.shape):
+            maker.Add(shell)
+        for pore in pore_solids:
+            maker.Add(TopoDS.Shell(shells(pore)[0].Reversed()))
+        if maker.IsDone():
+            solid = maker.Solid()
+            if BRepLib.OrientClosedSolid_s(solid):
+                return solid
+    return cut(body.shape, pores, "hollowing the body by the pores", fuzzy)
+
+
+def _surfaces_apart(a, b) -> float:
+    """The least distance between two solids' surfaces (their shells: one solid inside the
+    other is not distance 0 here)."""
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+    from OCP.TopoDS import TopoDS_Compound
+
+    def boundary(shape):
+        out, builder = TopoDS_Compound(), BRep_Builder()
+        builder.MakeCompound(out)
+        for shell in shells(shape):
+            builder.Add(out, shell)
+        return out
+
+    dist = BRepExtrema_DistShapeShape(boundary(a), boundary(b))
+    return dist.Value() if dist.IsDone() else 0.0
 
 
 def _placements(plan: FillPlan):
@@ -314,7 +381,7 @@ def _placements(plan: FillPlan):
     L = plan.spec.cell_size
     for shift in RETRY_SHIFTS:
         corner, cells = lattice_box(lo, hi, L, np.array(plan.corner) + L * np.array(shift),
-                                    0.0 if plan.skin else CUT_MARGIN * L)
+                                    covering_margin(plan.skin, L))
         yield corner, replace(plan.spec, cells=cells)
 
 
@@ -331,6 +398,9 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     times: dict[str, float] = {}
     notes: list[str] = []
     t0 = time.perf_counter()
+    body_volume = volume(body.shape)
+    region = plan.region if plan.region is not None else (body.inset(t) if t else body.shape)
+    region_volume = volume(region) if t else body_volume
     built: dict[tuple, BrepResult] = {}
     for attempt, (corner, spec) in enumerate(_placements(plan)):
         t1 = time.perf_counter()
@@ -342,10 +412,10 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
             raise ValidationError(f"the covering lattice failed its checks ({'; '.join(failed)})")
         times["lattice"] = times.get("lattice", 0.0) + time.perf_counter() - t1
         t1 = time.perf_counter()
-        result, skin_volume, boundaries, share = _cut(moved(lattice.occ, corner), body, t,
-                                                      FUZZY_SHARE * spec.tolerance, progress)
+        fuzzy = FUZZY_SHARE * spec.tolerance
+        part, share = _lattice_part(moved(lattice.occ, corner), region, region_volume, fuzzy, t, progress)
         times["booleans"] = times.get("booleans", 0.0) + time.perf_counter() - t1
-        if abs(share - spec.volume_fraction) <= FILL_FRACTION_ERROR and solids(result):
+        if abs(share - spec.volume_fraction) <= FILL_FRACTION_ERROR and solids(part):
             break
         notes.append(f"OCCT's boolean gave a lattice share of {share:.4f} (target {spec.volume_fraction:.4f}) "
                      f"with the lattice's corner at {tuple(round(c, 6) for c in corner)}")
@@ -355,7 +425,16 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
                                  "STL output (-o part.stl) does not use them"))
     if attempt:
         notes[-1] += f"; the lattice was shifted to a corner at {tuple(round(c, 6) for c in corner)}"
+    result = part
+    if t:
+        t1 = time.perf_counter()
+        result = _hollowed(body, part, region, t, fuzzy, progress)
+        times["booleans"] += time.perf_counter() - t1
+    boundaries = [body.shape, region] if t else [body.shape]
+    skin_volume = body_volume - region_volume if t else 0.0
     pieces = solids(result)
+    if not pieces:
+        raise ValidationError("OCCT's boolean left no solid while hollowing the body by the pores")
     volumes = [volume(p) for p in pieces]
     keep = int(np.argmax(volumes))
     dropped = [v for i, v in enumerate(volumes) if i != keep]
@@ -372,5 +451,5 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     times["total"] = time.perf_counter() - t0
     return FillResult(spec, shape, check, stage_seconds=times, boxes_per_cell=lattice.boxes_per_cell,
                       max_poles=lattice.max_poles, fit_attempts=lattice.fit_attempts, fit_share=lattice.fit_share,
-                      plan=placed_plan, body_volume=volume(body.shape), skin_volume=skin_volume,
+                      plan=placed_plan, body_volume=body_volume, skin_volume=skin_volume,
                       dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off, pinned_ends=pinned)
