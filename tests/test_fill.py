@@ -161,30 +161,38 @@ def _box(lo, hi):
     return BRepPrimAPI_MakeBox(gp_Pnt(*lo), gp_Pnt(*hi)).Shape()
 
 
-def test_hollowing_adds_each_pore_as_a_void_and_cuts_when_a_pore_holds_an_island():
+def test_hollowing_adds_each_pore_as_a_void_and_cuts_when_a_pore_holds_an_island(monkeypatch):
     """fill._hollowed on boxes: pores lying in the skin's inset become voids of the body (no
-    boolean; one valid solid, a shell per pore), and a pore that holds an island of material
-    (two shells) goes to OCCT's cut, which leaves the island as a second solid."""
+    boolean: OCCT's cut is not called; one valid solid, a shell per pore). A pore that holds an
+    island of material (two shells), or an inset nearer the body than half the skin, goes to
+    OCCT's cut, which leaves the island as a second solid."""
     from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
     from OCP.BRep import BRep_Builder
     from OCP.TopoDS import TopoDS_Compound
 
-    from tpms_cad.implant.fill import _hollowed
+    from tpms_cad.implant import fill
     from tpms_cad.occtools import shells, solids
     from tpms_cad.progress import Progress
 
+    calls = []
+    boolean = fill.cut
+    monkeypatch.setattr(fill, "cut", lambda *a: calls.append(a[2]) or boolean(*a))
     body = bodies.box(10, 10, 10)
     region = body.inset(1.0)
     pores, builder = TopoDS_Compound(), BRep_Builder()
     builder.MakeCompound(pores)
     for lo, hi in (((2, 2, 2), (3, 3, 3)), ((5, 5, 5), (7, 7, 7))):
         builder.Add(pores, _box(lo, hi))
-    voided = _hollowed(body, pores, region, 1.0, 1e-5, Progress.quiet())
+    voided = fill._hollowed(body, pores, region, 1.0, 1e-5, Progress.quiet())
+    assert calls == []
     assert type(voided).__name__ == "TopoDS_Solid" and len(shells(voided)) == 3
     assert occ_valid(voided) and occ_free_edges(voided) == 0
     assert occ_volume(voided) == pytest.approx(1000 - 1 - 8, rel=1e-12)
+    near = fill._hollowed(body, pores, body.inset(0.4), 1.0, 1e-5, Progress.quiet())  # inset 0.4 < t / 2 away
+    assert len(calls) == 1 and occ_volume(near) == pytest.approx(991, rel=1e-12)
     island = BRepAlgoAPI_Cut(_box((2, 2, 2), (8, 8, 8)), _box((4, 4, 4), (6, 6, 6))).Shape()
-    cut = _hollowed(body, island, region, 1.0, 1e-5, Progress.quiet())
+    cut = fill._hollowed(body, island, region, 1.0, 1e-5, Progress.quiet())
+    assert len(calls) == 2
     assert sorted(round(occ_volume(p), 9) for p in solids(cut)) == [8.0, 1000 - 216]
 
 

@@ -39,8 +39,12 @@ def test_a_near_tangent_extreme_moves_the_corner_by_the_least_clearing_shift():
 
 
 def test_the_tubes_default_placement_is_clear_and_an_origin_is_kept():
+    from tpms_cad.brep.cells import build_skeleton
+
     plan = plan_fill(bodies.tube(12, 6, 8), "diamond", porosity=0.6, cell_size=3, skin=0.4)
-    extremes = face_extremes(plan.region)
+    planes = build_skeleton(plan.spec).planes
+    assert np.allclose(planes[:-1] / planes[-1], DIAMOND_PLANES)
+    extremes = [np.array([0.4, 2.6, 9.4, 11.6])] * 2 + [np.array([0.4, 7.6])]  # the inside's, as above
     for axis in range(3):
         g = gaps(extremes[axis], plan.corner[axis], 3.0, DIAMOND_PLANES)
         assert np.all((g <= EXACT) | (g >= PLANE_CLEARANCE)), (axis, g)

@@ -64,6 +64,7 @@ class FillPlan:
     faces_estimate: int
     origin_given: bool = False  # the user placed the lattice (no shifted retries)
     region: TopoDS_Shape | None = None  # what the lattice is cut to (the body, or the skin's inside)
+    clearing: tuple | None = None  # (face extremes per axis, cut-plane fractions): default placement only
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
@@ -100,16 +101,16 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         raise InputError(f"{body.name} is a triangle mesh: a skin on it is made in STL output (-o part.stl); "
                          "OCCT cannot offset a faceted body for a STEP skin" if body.mesh is not None else
                          f"{body.name} has no inward offset for a skin", param="skin")
+    _check_cell_count(body.name, cells, cell_size)
     skeleton = build_skeleton(cell)  # one cell's: its charts, and its cut planes
     per_cell = len(skeleton.charts) + 6
     estimate = _checked_size(body.name, cells, per_cell, cell_size, max_faces)  # before any heavy work
-    region = None  # what the lattice is cut to: the body, or the skin's inside
+    region, clearing = None, None  # what the lattice is cut to; the face extremes and cut planes
     if body.shape is not None:
-        region = body.inset(skin) if skin else body.shape
+        region = cut_region(body, skin)
         if origin is None:  # the default placement, moved off near-tangent cut planes (placement.py)
-            fractions = skeleton.planes[:-1] / skeleton.planes[-1]
-            moved_corner = clear_corner(corner, face_extremes(region), cell_size, fractions)
-            corner, cells = lattice_box(lo, hi, cell_size, np.array(moved_corner), covering_margin(skin, cell_size))
+            clearing = (face_extremes(region), skeleton.planes[:-1] / skeleton.planes[-1])
+            corner, cells = _cleared(lo, hi, corner, skin, cell_size, clearing)
             estimate = _checked_size(body.name, cells, per_cell, cell_size, max_faces)
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
     body = as_brep(body)
@@ -118,15 +119,26 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
                          "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
                          param="origin")
-    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region)
+    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region, clearing)
 
 
-def _checked_size(name: str, cells, per_cell: int, cell_size: float, max_faces: int) -> int:
-    """The face estimate of a lattice of `cells`, refused past MAX_CELLS or max_faces."""
+def _cleared(lo, hi, corner, skin: float, cell_size: float, clearing) -> tuple:
+    """(corner, cells): corner moved off near-tangent cut planes (placement.clear_corner), and
+    the cells recounted to cover the body from there."""
+    moved_corner = clear_corner(corner, clearing[0], cell_size, clearing[1])
+    return lattice_box(lo, hi, cell_size, np.array(moved_corner), covering_margin(skin, cell_size))
+
+
+def _check_cell_count(name: str, cells, cell_size: float) -> None:
     if max(cells) > MAX_CELLS:
         raise InputError(f"filling {name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
                          f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
                          param="cell_size")
+
+
+def _checked_size(name: str, cells, per_cell: int, cell_size: float, max_faces: int) -> int:
+    """The face estimate of a lattice of `cells`, refused past MAX_CELLS or max_faces."""
+    _check_cell_count(name, cells, cell_size)
     estimate = per_cell * math.prod(cells)
     if estimate > max_faces:
         raise InputError(f"filling {name} with {'x'.join(map(str, cells))} cells of {cell_size:g} mm needs about "
@@ -157,6 +169,11 @@ def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int 
         inside = np.array([_state(classifier, p, 1e-9) == TopAbs_IN for p in points[~in_lattice]], bool)
     needed = math.log(MISS_CONFIDENCE) / math.log(1.0 - spec.volume_fraction)
     return int(inside.sum()) if inside.sum() >= needed else 0
+
+
+def cut_region(body: Body, skin: float) -> TopoDS_Shape:
+    """What the lattice is cut to: the body, or with a skin the skin's inside."""
+    return body.inset(skin) if skin else body.shape
 
 
 def covering_margin(skin: float, cell_size: float) -> float:
@@ -336,9 +353,10 @@ def _hollowed(body: Body, pores, region, t: float, fuzzy: float, progress: Progr
     """body − pores, the pores lying in the skin's inset (region), t inside the body.
 
     No face of one meets the other, so the result is the body's shells with each pore's shell
-    added, reversed, as a void: OCCT's cut does just that, in 28 s on the diamond tube (3,500
-    faces). It is still the route when a pore is not one shell (a lattice island inside it)
-    or the inset's surface comes closer to the body's than half the skin."""
+    added, reversed, as a void: OCCT's cut gives the same solid, in 8.1 s on the diamond tube
+    (3,500 faces) against 0.9 s. The cut is still the route when a pore is not one shell (an
+    island of material inside it), the inset comes closer to the body than half the skin, or
+    the voids' volume does not add up."""
     progress.step("hollowing the body by the pores")
     pore_solids = solids(pores)
     if all(len(shells(p)) == 1 for p in pore_solids) and _surfaces_apart(body.shape, region) > 0.5 * t:
@@ -349,7 +367,10 @@ def _hollowed(body: Body, pores, region, t: float, fuzzy: float, progress: Progr
             maker.Add(TopoDS.Shell(shells(pore)[0].Reversed()))
         if maker.IsDone():
             solid = maker.Solid()
-            if BRepLib.OrientClosedSolid_s(solid):
+            # OrientClosedSolid only looks from infinity: a void the wrong way round would add
+            # its volume, so the volume must be the body's less the pores'
+            expected = volume(body.shape) - volume(pores)
+            if BRepLib.OrientClosedSolid_s(solid) and abs(volume(solid) - expected) <= 1e-9 * expected:
                 return solid
     return cut(body.shape, pores, "hollowing the body by the pores", fuzzy)
 
@@ -367,22 +388,30 @@ def _surfaces_apart(a, b) -> float:
             builder.Add(out, shell)
         return out
 
-    dist = BRepExtrema_DistShapeShape(boundary(a), boundary(b))
-    return dist.Value() if dist.IsDone() else 0.0
+    try:
+        dist = BRepExtrema_DistShapeShape(boundary(a), boundary(b))
+        return dist.Value() if dist.IsDone() else 0.0
+    except Exception:  # OCCT's Standard_Failure: not measured, so the caller takes the boolean
+        return 0.0
 
 
 def _placements(plan: FillPlan):
     """(corner, spec) to try: the plan's, then (default origin only) the lattice shifted by
-    RETRY_SHIFTS with its cells recounted to cover the body again."""
+    RETRY_SHIFTS, moved off near-tangent cut planes again, cells recounted to cover the body."""
     yield plan.corner, plan.spec
     if plan.origin_given:
         return
     lo, hi = plan.body.bounds()
     L = plan.spec.cell_size
+    tried = {tuple(round(c, 9) for c in plan.corner)}
     for shift in RETRY_SHIFTS:
-        corner, cells = lattice_box(lo, hi, L, np.array(plan.corner) + L * np.array(shift),
-                                    covering_margin(plan.skin, L))
-        yield corner, replace(plan.spec, cells=cells)
+        shifted = np.array(plan.corner) + L * np.array(shift)
+        corner, cells = (_cleared(lo, hi, shifted, plan.skin, L, plan.clearing) if plan.clearing else
+                         lattice_box(lo, hi, L, shifted, covering_margin(plan.skin, L)))
+        key = tuple(round(c, 9) for c in corner)
+        if key not in tried:
+            tried.add(key)
+            yield corner, replace(plan.spec, cells=cells)
 
 
 def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = False) -> FillResult:
@@ -399,7 +428,7 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     notes: list[str] = []
     t0 = time.perf_counter()
     body_volume = volume(body.shape)
-    region = plan.region if plan.region is not None else (body.inset(t) if t else body.shape)
+    region = plan.region if plan.region is not None else cut_region(body, t)
     region_volume = volume(region) if t else body_volume
     built: dict[tuple, BrepResult] = {}
     for attempt, (corner, spec) in enumerate(_placements(plan)):

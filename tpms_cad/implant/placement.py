@@ -5,8 +5,9 @@ axis), and its faces end on them. Where the surface the lattice is cut by (the b
 a skin its inside's) touches a plane normal to an axis — a face's extreme along that axis —
 close to one of those cut planes, the cut runs along the faces' boundary curves for a long
 way. Exactly on a cut plane OCCT's fuzzy booleans take it in their stride (a cylinder D 10 mm
-flush with the 2 mm gyroid cells' planes); 0.025 mm off (the diamond tube's inside in 3 mm
-cells, 0.008 cell) OCCT's cut lost the whole lattice, and 0.1 mm off (0.03 cell) it did not.
+flush with the 2 mm gyroid cells' planes). The diamond tube's inside (3 mm cells) was lost by
+OCCT's cut with a plane 0.025 mm and 0.013 mm outside its extreme (0.008 and 0.004 cell), and
+kept with the plane 0.016 mm inside it and 0.075 mm or 0.175 mm off.
 So the default placement (centred on the body) is moved, per axis and by the least shift up
 to MAX_SHIFT, when a face extreme lies between EXACT and PLANE_CLEARANCE from a cut plane.
 """
@@ -22,8 +23,10 @@ _STEPS = 201  # shifts tried per axis, evenly over [-MAX_SHIFT, MAX_SHIFT]
 
 
 def face_extremes(shape) -> list[np.ndarray]:
-    """Per axis, the distinct coordinates where planes normal to it touch a face of shape
-    (each face's tight bounding box, without tolerances)."""
+    """Per axis, the distinct coordinates of each face's lowest and highest point along it
+    (its tight bounding box, without tolerances): where planes normal to the axis touch the
+    face, at a point of tangency or on its boundary. A bump inside a face that is not its
+    extreme is not seen."""
     from OCP.Bnd import Bnd_Box
     from OCP.BRepBndLib import BRepBndLib
 
@@ -63,7 +66,8 @@ def clear_corner(corner, extremes: list[np.ndarray], cell_size: float, fractions
             if _is_clear(g):
                 best = s
                 break
-            if g.min() > widest:
-                best, widest = s, float(g.min())
+            off = g[g > EXACT]  # on-plane extremes are fine: the narrowest of the others counts
+            if off.min() > widest:
+                best, widest = s, float(off.min())
         out.append(float(corner[axis] + best * cell_size))
     return tuple(out)
