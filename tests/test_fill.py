@@ -196,6 +196,32 @@ def test_hollowing_adds_each_pore_as_a_void_and_cuts_when_a_pore_holds_an_island
     assert sorted(round(occ_volume(p), 9) for p in solids(cut)) == [8.0, 1000 - 216]
 
 
+def test_a_real_skin_fill_is_hollowed_without_a_boolean(monkeypatch):
+    """The pores of a gyroid lattice in the D 4 mm cylinder's 0.4 mm skin become voids without
+    OCCT's cut (its volume integral differs from body - pores by ~3e-9, not the 1e-9 a first
+    version demanded, which sent every real fill to the cut), and the solid is OCCT's cut's."""
+    from tpms_cad.analysis.verify import volume
+    from tpms_cad.api import build_brep
+    from tpms_cad.implant import fill
+    from tpms_cad.occtools import shells
+    from tpms_cad.progress import Progress
+
+    body = bodies.cylinder(4, 3)
+    plan = plan_fill(body, "gyroid", porosity=0.7, cell_size=2, skin=0.4)
+    placed = bodies.moved(build_brep(plan.spec).occ, plan.corner)
+    pores, _ = fill._lattice_part(placed, plan.region, volume(plan.region), 1e-4, 0.4, Progress.quiet())
+    by_cut = fill.cut(body.shape, pores, "the test's cut", 1e-4)
+
+    def no_boolean(*args):
+        raise AssertionError("the hollowing ran OCCT's cut")
+
+    monkeypatch.setattr(fill, "cut", no_boolean)
+    voided = fill._hollowed(body, pores, plan.region, 0.4, 1e-4, Progress.quiet())
+    assert len(shells(voided)) == 1 + len(shells(pores))
+    assert occ_valid(voided) and occ_free_edges(voided) == 0
+    assert occ_volume(voided) == pytest.approx(occ_volume(by_cut), rel=1e-12)
+
+
 def test_a_skinned_fill_covers_only_the_skins_inside():
     """With a skin t the lattice covers the body's box less t / 2 on every side (it only meets the
     skin's inside): a 12.2 mm box with a 0.4 mm skin takes 4 cells of 3 mm, not 5; without a

@@ -35,7 +35,6 @@ from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
 from .bodies import Body, as_brep, moved
 from .edge_ends import PinnedEnds, pin_edge_ends
 from .cut import FUZZY_SHARE, common, cut
-from .placement import clear_corner, face_extremes
 
 MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (booleans' time, memory)
 # Without a skin the body's surface must stay this far (x cell size) inside the lattice's box:
@@ -64,7 +63,6 @@ class FillPlan:
     faces_estimate: int
     origin_given: bool = False  # the user placed the lattice (no shifted retries)
     region: TopoDS_Shape | None = None  # what the lattice is cut to (the body, or the skin's inside)
-    clearing: tuple | None = None  # (face extremes per axis, cut-plane fractions): default placement only
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
@@ -101,50 +99,25 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         raise InputError(f"{body.name} is a triangle mesh: a skin on it is made in STL output (-o part.stl); "
                          "OCCT cannot offset a faceted body for a STEP skin" if body.mesh is not None else
                          f"{body.name} has no inward offset for a skin", param="skin")
-    _check_cell_count(body.name, cells, cell_size)
-    skeleton = build_skeleton(cell)  # one cell's: its charts, and its cut planes
-    per_cell = len(skeleton.charts) + 6
-    estimate = _checked_size(body.name, cells, per_cell, cell_size, max_faces)  # before any heavy work
-    region, clearing = None, None  # what the lattice is cut to; the face extremes and cut planes
-    if body.shape is not None:
-        region = cut_region(body, skin)
-        if origin is None:  # the default placement, moved off near-tangent cut planes (placement.py)
-            clearing = (face_extremes(region), skeleton.planes[:-1] / skeleton.planes[-1])
-            corner, cells = _cleared(lo, hi, corner, skin, cell_size, clearing)
-            estimate = _checked_size(body.name, cells, per_cell, cell_size, max_faces)
+    if max(cells) > MAX_CELLS:
+        raise InputError(f"filling {body.name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
+                         f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
+                         param="cell_size")
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
+    per_cell = len(build_skeleton(spec).charts) + 6
+    estimate = per_cell * math.prod(cells)
+    if estimate > max_faces:
+        raise InputError(f"filling {body.name} with {spec.cells_label} cells of {cell_size:g} mm needs about "
+                         f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
+                         "bigger cells, or STL output (-o part.stl)", param="cell_size")
+    region = cut_region(body, skin) if body.shape is not None else None  # a mesh body's: after as_brep
     body = as_brep(body)
     inside = points_inside_missing_lattice(body, spec, corner)
     if inside:
         raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
                          "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
                          param="origin")
-    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region, clearing)
-
-
-def _cleared(lo, hi, corner, skin: float, cell_size: float, clearing) -> tuple:
-    """(corner, cells): corner moved off near-tangent cut planes (placement.clear_corner), and
-    the cells recounted to cover the body from there."""
-    moved_corner = clear_corner(corner, clearing[0], cell_size, clearing[1])
-    return lattice_box(lo, hi, cell_size, np.array(moved_corner), covering_margin(skin, cell_size))
-
-
-def _check_cell_count(name: str, cells, cell_size: float) -> None:
-    if max(cells) > MAX_CELLS:
-        raise InputError(f"filling {name} with cells of {cell_size:g} mm takes {'x'.join(map(str, cells))} "
-                         f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
-                         param="cell_size")
-
-
-def _checked_size(name: str, cells, per_cell: int, cell_size: float, max_faces: int) -> int:
-    """The face estimate of a lattice of `cells`, refused past MAX_CELLS or max_faces."""
-    _check_cell_count(name, cells, cell_size)
-    estimate = per_cell * math.prod(cells)
-    if estimate > max_faces:
-        raise InputError(f"filling {name} with {'x'.join(map(str, cells))} cells of {cell_size:g} mm needs about "
-                         f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
-                         "bigger cells, or STL output (-o part.stl)", param="cell_size")
-    return estimate
+    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region)
 
 
 def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> int:
@@ -368,9 +341,10 @@ def _hollowed(body: Body, pores, region, t: float, fuzzy: float, progress: Progr
         if maker.IsDone():
             solid = maker.Solid()
             # OrientClosedSolid only looks from infinity: a void the wrong way round would add
-            # its volume, so the volume must be the body's less the pores'
+            # its volume, so the volume must be the body's less the pores' (to 1e-6: the
+            # integration of the same faces in another solid differs by 3e-9 on the cylinder)
             expected = volume(body.shape) - volume(pores)
-            if BRepLib.OrientClosedSolid_s(solid) and abs(volume(solid) - expected) <= 1e-9 * expected:
+            if BRepLib.OrientClosedSolid_s(solid) and abs(volume(solid) - expected) <= 1e-6 * expected:
                 return solid
     return cut(body.shape, pores, "hollowing the body by the pores", fuzzy)
 
@@ -397,21 +371,16 @@ def _surfaces_apart(a, b) -> float:
 
 def _placements(plan: FillPlan):
     """(corner, spec) to try: the plan's, then (default origin only) the lattice shifted by
-    RETRY_SHIFTS, moved off near-tangent cut planes again, cells recounted to cover the body."""
+    RETRY_SHIFTS with its cells recounted to cover the body again."""
     yield plan.corner, plan.spec
     if plan.origin_given:
         return
     lo, hi = plan.body.bounds()
     L = plan.spec.cell_size
-    tried = {tuple(round(c, 9) for c in plan.corner)}
     for shift in RETRY_SHIFTS:
-        shifted = np.array(plan.corner) + L * np.array(shift)
-        corner, cells = (_cleared(lo, hi, shifted, plan.skin, L, plan.clearing) if plan.clearing else
-                         lattice_box(lo, hi, L, shifted, covering_margin(plan.skin, L)))
-        key = tuple(round(c, 9) for c in corner)
-        if key not in tried:
-            tried.add(key)
-            yield corner, replace(plan.spec, cells=cells)
+        corner, cells = lattice_box(lo, hi, L, np.array(plan.corner) + L * np.array(shift),
+                                    covering_margin(plan.skin, L))
+        yield corner, replace(plan.spec, cells=cells)
 
 
 def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = False) -> FillResult:
