@@ -183,15 +183,15 @@ def test_hollowing_adds_each_pore_as_a_void_and_cuts_when_a_pore_holds_an_island
     builder.MakeCompound(pores)
     for lo, hi in (((2, 2, 2), (3, 3, 3)), ((5, 5, 5), (7, 7, 7))):
         builder.Add(pores, _box(lo, hi))
-    voided = fill._hollowed(body, pores, region, 1.0, 1e-5, Progress.quiet())
+    voided = fill._hollowed(body, 991.0, pores, region, 1.0, 1e-5, Progress.quiet())
     assert calls == []
     assert type(voided).__name__ == "TopoDS_Solid" and len(shells(voided)) == 3
     assert occ_valid(voided) and occ_free_edges(voided) == 0
     assert occ_volume(voided) == pytest.approx(1000 - 1 - 8, rel=1e-12)
-    near = fill._hollowed(body, pores, body.inset(0.4), 1.0, 1e-5, Progress.quiet())  # inset 0.4 < t / 2 away
+    near = fill._hollowed(body, 991.0, pores, body.inset(0.4), 1.0, 1e-5, Progress.quiet())  # inset 0.4 < t / 2 away
     assert len(calls) == 1 and occ_volume(near) == pytest.approx(991, rel=1e-12)
     island = BRepAlgoAPI_Cut(_box((2, 2, 2), (8, 8, 8)), _box((4, 4, 4), (6, 6, 6))).Shape()
-    cut = fill._hollowed(body, island, region, 1.0, 1e-5, Progress.quiet())
+    cut = fill._hollowed(body, 1000.0 - occ_volume(island), island, region, 1.0, 1e-5, Progress.quiet())
     assert len(calls) == 2
     assert sorted(round(occ_volume(p), 9) for p in solids(cut)) == [8.0, 1000 - 216]
 
@@ -209,14 +209,15 @@ def test_a_real_skin_fill_is_hollowed_without_a_boolean(monkeypatch):
     body = bodies.cylinder(4, 3)
     plan = plan_fill(body, "gyroid", porosity=0.7, cell_size=2, skin=0.4)
     placed = bodies.moved(build_brep(plan.spec).occ, plan.corner)
-    pores, _ = fill._lattice_part(placed, plan.region, volume(plan.region), 1e-4, 0.4, Progress.quiet())
+    pores, pores_volume, _ = fill._lattice_part(placed, plan.region, volume(plan.region), 1e-4, 0.4, Progress.quiet())
     by_cut = fill.cut(body.shape, pores, "the test's cut", 1e-4)
 
     def no_boolean(*args):
         raise AssertionError("the hollowing ran OCCT's cut")
 
     monkeypatch.setattr(fill, "cut", no_boolean)
-    voided = fill._hollowed(body, pores, plan.region, 0.4, 1e-4, Progress.quiet())
+    voided = fill._hollowed(body, volume(body.shape) - pores_volume, pores, plan.region, 0.4, 1e-4,
+                             Progress.quiet())
     assert len(shells(voided)) == 1 + len(shells(pores))
     assert occ_valid(voided) and occ_free_edges(voided) == 0
     assert occ_volume(voided) == pytest.approx(occ_volume(by_cut), rel=1e-12)

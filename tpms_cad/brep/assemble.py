@@ -360,10 +360,11 @@ def shape_volume(shape) -> float:
     return props.Mass()
 
 
-def as_compound(solids: list[TopoDS_Solid]) -> TopoDS_Compound:
+def as_compound(shapes: list) -> TopoDS_Compound:
+    """One compound holding the shapes (solids, shells, faces)."""
     builder = BRep_Builder()
     comp = TopoDS_Compound()
     builder.MakeCompound(comp)
-    for s in solids:
+    for s in shapes:
         builder.Add(comp, s)
     return comp

@@ -16,7 +16,6 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from OCP.BRep import BRep_Builder
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
 from OCP.BRepClass3d import BRepClass3d_SolidClassifier
 from OCP.BRepLib import BRepLib
@@ -308,7 +307,7 @@ def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, in
 
 
 def _lattice_part(placed, region, region_volume: float, fuzzy: float, skin: float, progress: Progress) -> tuple:
-    """(the part of the lattice the body keeps, the lattice's share of the region it fills).
+    """(the part of the lattice the body keeps, its volume, the lattice's share of the region it fills).
 
     No skin: lattice ∩ body (region: the body). A skin: the pores, inset − lattice (region: the
     skin's inset), which the body is hollowed by afterwards (_hollowed); the share is known
@@ -316,20 +315,22 @@ def _lattice_part(placed, region, region_volume: float, fuzzy: float, skin: floa
     if not skin:
         progress.step("cutting the lattice to the body (OCCT boolean)")
         part = common(placed, region, "cutting the lattice to the body", fuzzy)
-        return part, volume(part) / region_volume
+        part_volume = volume(part)
+        return part, part_volume, part_volume / region_volume
     progress.step("cutting the lattice out of the skin's inside (OCCT boolean)")
     part = cut(region, placed, "cutting the lattice out of the skin's inside", fuzzy)
-    return part, 1.0 - volume(part) / region_volume
+    part_volume = volume(part)
+    return part, part_volume, 1.0 - part_volume / region_volume
 
 
-def _hollowed(body: Body, pores, region, t: float, fuzzy: float, progress: Progress):
+def _hollowed(body: Body, voided_volume: float, pores, region, t: float, fuzzy: float, progress: Progress):
     """body − pores, the pores lying in the skin's inset (region), t inside the body.
 
     No face of one meets the other, so the result is the body's shells with each pore's shell
     added, reversed, as a void: OCCT's cut gives the same solid, in 8.1 s on the diamond tube
     (3,500 faces) against 0.9 s. The cut is still the route when a pore is not one shell (an
     island of material inside it), the inset comes closer to the body than half the skin, or
-    the voids' volume does not add up."""
+    the voids' volume does not add up: voided_volume, the body's less the pores' (both known)."""
     progress.step("hollowing the body by the pores")
     pore_solids = solids(pores)
     if all(len(shells(p)) == 1 for p in pore_solids) and _surfaces_apart(body.shape, region) > 0.5 * t:
@@ -343,8 +344,7 @@ def _hollowed(body: Body, pores, region, t: float, fuzzy: float, progress: Progr
             # OrientClosedSolid only looks from infinity: a void the wrong way round would add
             # its volume, so the volume must be the body's less the pores' (to 1e-6: the
             # integration of the same faces in another solid differs by 3e-9 on the cylinder)
-            expected = volume(body.shape) - volume(pores)
-            if BRepLib.OrientClosedSolid_s(solid) and abs(volume(solid) - expected) <= 1e-6 * expected:
+            if BRepLib.OrientClosedSolid_s(solid) and abs(volume(solid) - voided_volume) <= 1e-6 * voided_volume:
                 return solid
     return cut(body.shape, pores, "hollowing the body by the pores", fuzzy)
 
@@ -353,17 +353,11 @@ def _surfaces_apart(a, b) -> float:
     """The least distance between two solids' surfaces (their shells: one solid inside the
     other is not distance 0 here)."""
     from OCP.BRepExtrema import BRepExtrema_DistShapeShape
-    from OCP.TopoDS import TopoDS_Compound
 
-    def boundary(shape):
-        out, builder = TopoDS_Compound(), BRep_Builder()
-        builder.MakeCompound(out)
-        for shell in shells(shape):
-            builder.Add(out, shell)
-        return out
+    from ..brep.assemble import as_compound
 
     try:
-        dist = BRepExtrema_DistShapeShape(boundary(a), boundary(b))
+        dist = BRepExtrema_DistShapeShape(as_compound(shells(a)), as_compound(shells(b)))
         return dist.Value() if dist.IsDone() else 0.0
     except Exception:  # OCCT's Standard_Failure: not measured, so the caller takes the boolean
         return 0.0
@@ -411,7 +405,8 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
         times["lattice"] = times.get("lattice", 0.0) + time.perf_counter() - t1
         t1 = time.perf_counter()
         fuzzy = FUZZY_SHARE * spec.tolerance
-        part, share = _lattice_part(moved(lattice.occ, corner), region, region_volume, fuzzy, t, progress)
+        part, part_volume, share = _lattice_part(moved(lattice.occ, corner), region, region_volume, fuzzy, t,
+                                                 progress)
         times["booleans"] = times.get("booleans", 0.0) + time.perf_counter() - t1
         if abs(share - spec.volume_fraction) <= FILL_FRACTION_ERROR and solids(part):
             break
@@ -426,7 +421,7 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     result = part
     if t:
         t1 = time.perf_counter()
-        result = _hollowed(body, part, region, t, fuzzy, progress)
+        result = _hollowed(body, body_volume - part_volume, part, region, t, fuzzy, progress)
         times["booleans"] += time.perf_counter() - t1
     boundaries = [body.shape, region] if t else [body.shape]
     skin_volume = body_volume - region_volume if t else 0.0
