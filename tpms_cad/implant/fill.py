@@ -33,6 +33,7 @@ from ..progress import Progress
 from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
 from .bodies import Body, as_brep, moved
 from .edge_ends import PinnedEnds, pin_edge_ends
+from .placement import Placement, ranked_placements
 from .cut import FUZZY_SHARE, common, cut
 
 MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (booleans' time, memory)
@@ -44,11 +45,7 @@ CUT_MARGIN = 0.02
 FILL_FRACTION_ERROR = 0.02  # |lattice volume fraction inside the body - target| a fill may have
 SHARE_SAMPLES = 4096  # random points of the body's box that test whether it lies in a pore
 MISS_CONFIDENCE = 1e-6  # chance that a body overlapping the lattice by its volume fraction shows no sample in it
-# Placements (x cell size) tried after a lost lattice (default origin only). The first is small,
-# so the recounted cells are usually the same and the lattice already built is cut again: the
-# diamond tube's lattice (3 mm cells) is lost at its centred corner and 0.004 L off it, kept
-# 0.014 L off (and 0.033 L, 0.05 L off); the radius of the skin's inside moved by 1e-3 mm did not help.
-RETRY_SHIFTS = ((0.0137, 0.0071, 0.0053), (0.137, 0.071, 0.053), (0.291, 0.183, 0.117))
+RETRIES = 3  # placements tried after a lost lattice: the next best-ranked ones (default origin only)
 
 
 @dataclass
@@ -62,6 +59,7 @@ class FillPlan:
     faces_estimate: int
     origin_given: bool = False  # the user placed the lattice (no shifted retries)
     region: TopoDS_Shape | None = None  # what the lattice is cut to (the body, or the skin's inside)
+    placements: tuple[Placement, ...] = ()  # the default placement's candidates, best (corner) first
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
@@ -103,20 +101,27 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
                          f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
                          param="cell_size")
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
-    per_cell = len(build_skeleton(spec).charts) + 6
+    skeleton = build_skeleton(spec)
+    per_cell = len(skeleton.charts) + 6
     estimate = per_cell * math.prod(cells)
     if estimate > max_faces:
         raise InputError(f"filling {body.name} with {spec.cells_label} cells of {cell_size:g} mm needs about "
                          f"{estimate} faces ({per_cell} per cell), more than the limit of {max_faces}: use "
                          "bigger cells, or STL output (-o part.stl)", param="cell_size")
-    region = cut_region(body, skin) if body.shape is not None else None  # a mesh body's: after as_brep
     body = as_brep(body)
+    region = cut_region(body, skin)
+    ranked: list[Placement] = []
+    if origin is None:  # the default: the placement whose cut meets the level surfaces widest
+        margin = covering_margin(skin, cell_size)
+        slack = np.array(cells) * cell_size - (extent + 2 * margin)
+        ranked = ranked_placements(spec, corner, slack, region, skeleton.planes[:-1] / skeleton.planes[-1])
+        corner = ranked[0].corner
     inside = points_inside_missing_lattice(body, spec, corner)
     if inside:
         raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
                          "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
                          param="origin")
-    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region)
+    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region, tuple(ranked))
 
 
 def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> int:
@@ -363,17 +368,28 @@ def _surfaces_apart(a, b) -> float:
         return 0.0
 
 
+def _placement_notes(plan: FillPlan) -> list[str]:
+    """How the default placement was chosen, for the report (nothing when the user placed it)."""
+    if not plan.placements:
+        return []
+    best = plan.placements[0]
+    note = (f"the lattice's corner at {tuple(round(c, 6) for c in best.corner)}: its cut meets the level "
+            f"surfaces at {best.angle:.1f} degrees or more")
+    centred = next((p for p in plan.placements if p.centred), None)
+    if centred is not None and centred is not best:
+        note += f" (centred on the body: {centred.angle:.1f}" + (
+            ")" if centred.planes_clear else ", with a face extreme near a box plane)")
+    return [note]
+
+
 def _placements(plan: FillPlan):
-    """(corner, spec) to try: the plan's, then (default origin only) the lattice shifted by
-    RETRY_SHIFTS with its cells recounted to cover the body again."""
+    """(corner, spec) to try: the plan's, then (default origin only) the next RETRIES ranked
+    placements, cells recounted to cover the body (the same counts: they shift within the slack)."""
     yield plan.corner, plan.spec
-    if plan.origin_given:
-        return
     lo, hi = plan.body.bounds()
     L = plan.spec.cell_size
-    for shift in RETRY_SHIFTS:
-        corner, cells = lattice_box(lo, hi, L, np.array(plan.corner) + L * np.array(shift),
-                                    covering_margin(plan.skin, L))
+    for other in plan.placements[1:1 + RETRIES]:
+        corner, cells = lattice_box(lo, hi, L, np.array(other.corner), covering_margin(plan.skin, L))
         yield corner, replace(plan.spec, cells=cells)
 
 
@@ -439,7 +455,7 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     progress.step("checking validity, deviation and the cut faces")
     placed_plan = replace(plan, spec=spec, corner=corner)
     check, cut_faces, cut_off = measure(shape, placed_plan, boundaries)
-    check.notes.extend(notes)
+    check.notes.extend(_placement_notes(plan) + notes)
     times["verify"] = time.perf_counter() - t2
     times["total"] = time.perf_counter() - t0
     return FillResult(spec, shape, check, stage_seconds=times, boxes_per_cell=lattice.boxes_per_cell,
