@@ -41,6 +41,17 @@ def edge_face_map(shape: TopoDS_Shape) -> EdgeFaceMap:
     return amap
 
 
+def faces_of_edge(amap: EdgeFaceMap, i: int) -> list[TopoDS_Shape]:
+    """The faces of edge_face_map's i-th edge. Read by First / Last when there are at most two
+    (every edge of a manifold solid): iterating OCP's List_TopoDS_Shape in Python costs about
+    0.3 ms per list, 3.3 s over the diamond tube's 10,393 edges."""
+    found = amap.FindFromIndex(i)
+    size = found.Size()
+    if size > 2:
+        return list(found)
+    return [] if size == 0 else [found.First()] if size == 1 else [found.First(), found.Last()]
+
+
 def _sub_shapes(shape: TopoDS_Shape, kind, cast) -> list:
     out = []
     exp = TopExp_Explorer(shape, kind)

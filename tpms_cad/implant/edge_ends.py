@@ -31,7 +31,7 @@ from OCP.TopExp import TopExp
 from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS, TopoDS_Edge, TopoDS_Face, TopoDS_Shape
 
-from ..occtools import edge_face_map
+from ..occtools import edge_face_map, faces_of_edge
 
 GAP = 1e-9  # mm: a curve end this close to its target is left alone
 
@@ -69,7 +69,7 @@ def pin_edge_ends(shape: TopoDS_Shape) -> tuple[TopoDS_Shape, PinnedEnds]:
         if BRep_Tool.Degenerated_s(edge):
             continue
         ends = [(BRep_Tool.Pnt_s(v), BRep_Tool.Tolerance_s(v)) for v in (TopExp.FirstVertex_s(edge), TopExp.LastVertex_s(edge))]
-        own_faces = _distinct(edge_faces.FindFromIndex(i), faces)
+        own_faces = _distinct(faces_of_edge(edge_faces, i), faces)
         moved = _pin_curve(edge, ends, builder, counts)
         for face in own_faces:
             moved = _pin_pcurves(edge, face, ends, builder, counts) or moved
@@ -79,10 +79,14 @@ def pin_edge_ends(shape: TopoDS_Shape) -> tuple[TopoDS_Shape, PinnedEnds]:
 
 
 def _distinct(face_list, cache: dict[int, list[_Face]]) -> list[_Face]:
-    """The distinct faces of an edge (a seam's face is listed twice), each made once."""
+    """The distinct faces of an edge (a seam's face is listed twice), each made once.
+
+    Keyed by the shape's own hash (TShape and location, not orientation): hash(face.TShape())
+    of OCP's handle took two values over the tube's 3,640 faces, so every search ran through
+    half of them."""
     out: list[_Face] = []
     for face in face_list:
-        bucket = cache.setdefault(hash(face.TShape()), [])
+        bucket = cache.setdefault(hash(face), [])
         known = next((f for f in bucket if f.face.IsSame(face)), None)
         if known is None:
             known = _Face(TopoDS.Face(face))
@@ -168,7 +172,11 @@ def _pcurves(edge: TopoDS_Edge, face: _Face) -> tuple[float, float, list]:
 def _projection(face: _Face, near: gp_Pnt2d, point, tolerance: float) -> gp_Pnt2d | None:
     """(u, v) of point's projection onto the face's surface, in the period of near; None when
     it lies farther off than the vertex's tolerance, or farther from near in (u, v) than a few
-    tolerances span (at a pole or an apex u is arbitrary, and a jump would open the wire)."""
+    tolerances span (at a pole or an apex u is arbitrary, and a jump would open the wire).
+    An end already within GAP of point is its own target: no projection (most ends are, and
+    the projections took 3.7 s of the tube's 6 s)."""
+    if face.surface.Value(near.X(), near.Y()).Distance(point) <= GAP:
+        return near
     uv = face.projector.NextValueOfUV(near, point, GAP, -1.0)
     u, v = uv.X(), uv.Y()
     surface = face.surface

@@ -444,7 +444,9 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     pieces = solids(result)
     if not pieces:
         raise ValidationError("OCCT's boolean left no solid while hollowing the body by the pores")
-    volumes = [volume(p) for p in pieces]
+    # the largest piece is kept; a single one needs no volume here (measure() takes it), and
+    # on the tube each integral is 2-3 s
+    volumes = [volume(p) for p in pieces] if len(pieces) > 1 else [0.0]
     keep = int(np.argmax(volumes))
     dropped = [v for i, v in enumerate(volumes) if i != keep]
     t2 = time.perf_counter()
