@@ -110,7 +110,7 @@ def _plane_faces(shape):
 
     from tpms_cad.analysis.verify import face_area
     from tpms_cad.occtools import faces
-    return [face_area(f) for f in faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Plane]
+    return [face_area(f, 1e-9) for f in faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Plane]
 
 
 def _regions_on_outer_faces(spec, n=400):

@@ -86,17 +86,44 @@ def test_the_tangency_angle_is_the_angle_of_the_crossing(degrees):
 
 def test_the_tubes_default_placement_is_clear_of_the_planes_and_widest():
     """The tube D 12 / 6 x 8 (diamond 0.6, 3 mm cells, skin 0.4): centred, the inside's x extreme
-    0.4 is 0.025 mm from the box plane 0.375 (OCCT lost the lattice there); the plan's corner is
-    clear of the planes, keeps the cells (4 x 4 x 3), meets the sheets at a wider angle than any
-    other clear candidate, and is the same on a second plan. A user's origin is kept as given."""
+    0.4 is 0.025 mm from the box plane 0.375 (OCCT lost the lattice there). Every candidate keeps
+    the cells (4 x 4 x 3: the slack is 0.4 mm, enough to clear a plane); the plan's corner is the
+    widest-angled of those clear of the planes, 10 degrees or more, and the same on a second
+    plan. A user's origin is kept as given, with no candidates."""
     tube = bodies.tube(12, 6, 8)
     plan = plan_fill(tube, "diamond", porosity=0.6, cell_size=3, skin=0.4)
     best = plan.placements[0]
-    assert plan.corner == best.corner and plan.spec.cells == (4, 4, 3)
-    assert best.planes_clear and not next(p for p in plan.placements if p.centred).planes_clear
-    assert all(best.angle >= p.angle for p in plan.placements if p.planes_clear)
-    assert best.angle >= 10.0
+    assert plan.corner == best.corner and plan.spec.cells == best.cells == (4, 4, 3)
+    assert all(p.cells == (4, 4, 3) for p in plan.placements) and len(plan.placements) == 25
+    centred = next(p for p in plan.placements if p.centred)
+    assert best.planes_clear and not centred.planes_clear and best.angle >= 10.0
+    clear = [p for p in plan.placements if p.planes_clear]
+    assert len(clear) >= 2 and best.angle == max(p.angle for p in clear)
     again = plan_fill(tube, "diamond", porosity=0.6, cell_size=3, skin=0.4)
     assert again.corner == plan.corner
     given = plan_fill(tube, "diamond", porosity=0.6, cell_size=3, skin=0.4, origin=(0, 0, 0))
-    assert given.corner[:2] == (0.0, 0.0) and given.placements == ()
+    assert given.corner == (0.0, 0.0, 0.0) and given.placements == ()
+
+
+def test_a_body_without_slack_may_take_another_cell_to_clear_the_planes():
+    """A box 11.87 mm wide in 3 mm diamond cells (no skin: 2 % of a cell to spare each side)
+    leaves 0.01 mm of slack in x and y. Centred, its sides lie 0.065 mm (0.022 cell) from a box
+    plane, and no shift within the slack clears that; so candidates also shift over a whole cell
+    there, and the plan takes one with 5 cells that is clear. Every candidate's cells cover the
+    body from its corner, and the ranking puts clear before near, then the fewest cells."""
+    from tpms_cad.implant.fill import CUT_MARGIN, covering_margin, lattice_box
+
+    box = bodies.box(11.87, 11.87, 5)
+    plan = plan_fill(box, "diamond", porosity=0.6, cell_size=3)
+    lo, hi = box.bounds()
+    four = [p for p in plan.placements if p.cells[:2] == (4, 4)]
+    assert len(four) >= 25 and not any(p.planes_clear for p in four)
+    best = plan.placements[0]
+    assert best.planes_clear and 5 in best.cells[:2] and plan.spec.cells == best.cells
+    for p in plan.placements:
+        assert lattice_box(lo, hi, 3, np.array(p.corner), covering_margin(0.0, 3))[1] == p.cells
+        assert np.all(np.array(p.corner) <= lo - CUT_MARGIN * 3 + 1e-9)
+        assert np.all(np.array(p.corner) + 3 * np.array(p.cells) >= hi + CUT_MARGIN * 3 - 1e-9)
+    base = np.prod(next(p for p in plan.placements if p.centred).cells)
+    ranks = [(not p.planes_clear, np.prod(p.cells) > base) for p in plan.placements]
+    assert ranks == sorted(ranks)

@@ -46,3 +46,21 @@ def test_an_unconverged_point_is_not_reported_nearer():
     step is added, so the distance is not under-reported (99.96 >= 99)."""
     got = level_set_distance(Sphere(), 1.0, [1.0], np.array([[0, 0, 100.0]]), iterations=3)[0]
     assert 99.0 <= got < 101.0
+
+
+def test_face_samples_of_a_moved_shape_lie_on_it():
+    """face_sample_points (the deviation's samples) on a sphere moved by a location, as a STEP
+    assembly's parts are: the mesh nodes and the surface points at the triangles' (u, v)
+    centroids lie on the moved sphere (the centroids were once moved twice, 10 mm off)."""
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeSphere
+    from OCP.gp import gp_Trsf, gp_Vec
+    from OCP.TopLoc import TopLoc_Location
+
+    from tpms_cad.analysis.verify import face_sample_points
+
+    shift = gp_Trsf()
+    shift.SetTranslation(gp_Vec(10, 0, 0))
+    sphere = BRepPrimAPI_MakeSphere(1.0).Shape().Moved(TopLoc_Location(shift))
+    pts = np.concatenate(face_sample_points(sphere, 0.01))
+    assert len(pts) > 100
+    assert np.linalg.norm(pts - [10.0, 0.0, 0.0], axis=1) == pytest.approx(1.0, abs=1e-9)

@@ -98,6 +98,22 @@ def triangulation(face: TopoDS_Face):
     return nodes, tri, trsf
 
 
+def uv_nodes(tri) -> np.ndarray:
+    """A Poly_Triangulation's (u, v) nodes, (n, 2) (it must have them: HasUVNodes)."""
+    return np.array([[q.X(), q.Y()] for q in (tri.UVNode(i) for i in range(1, tri.NbNodes() + 1))])
+
+
+def tight_box(shape: TopoDS_Shape) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding box of shape's geometry, not padded by tolerances (BRepBndLib's optimal box)."""
+    from OCP.Bnd import Bnd_Box
+    from OCP.BRepBndLib import BRepBndLib
+
+    box = Bnd_Box()
+    BRepBndLib.AddOptimal_s(shape, box, False, False)
+    lo, hi = box.CornerMin(), box.CornerMax()
+    return np.array([lo.X(), lo.Y(), lo.Z()]), np.array([hi.X(), hi.Y(), hi.Z()])
+
+
 def triangles(tri) -> np.ndarray:
     """A Poly_Triangulation's triangles as 0-based node indices, (m, 3)."""
     return np.array([tri.Triangle(k).Get() for k in range(1, tri.NbTriangles() + 1)]) - 1

@@ -21,7 +21,7 @@ from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp_Explorer
 
 from ..field.surfaces import Surface
-from ..occtools import edge_face_map, faces, max_tolerance, triangles, triangulation
+from ..occtools import edge_face_map, faces, max_tolerance, triangles, triangulation, uv_nodes
 from ..spec import Planes
 
 
@@ -129,15 +129,12 @@ def face_sample_points(shape, deflection: float, caps: Planes | None = None,
         meshed = triangulation(face)
         if meshed is None:
             continue
-        nodes, tri, trsf = meshed
+        nodes, tri, _ = meshed
         pts = [nodes]
         if tri.HasUVNodes():
-            surf = BRepAdaptor_Surface(face)
-            uv = np.array([[q.X(), q.Y()] for q in (tri.UVNode(i) for i in range(1, tri.NbNodes() + 1))])
-            corners = triangles(tri)
-            centroids = uv[corners].mean(axis=1)
-            pts.append(np.array([[p.X(), p.Y(), p.Z()] for p in
-                                 (surf.Value(u, v).Transformed(trsf) for u, v in centroids)]))
+            surf = BRepAdaptor_Surface(face)  # carries the face's location: no trsf on its points
+            centroids = uv_nodes(tri)[triangles(tri)].mean(axis=1)
+            pts.append(np.array([[p.X(), p.Y(), p.Z()] for p in (surf.Value(u, v) for u, v in centroids)]))
         out.append(np.concatenate(pts))
     return out
 

@@ -27,7 +27,7 @@ from OCP.ShapeUpgrade import ShapeUpgrade_UnifySameDomain
 from OCP.TopoDS import TopoDS_Shape
 
 from ..errors import InputError, ValidationError
-from ..occtools import shells, solids
+from ..occtools import shells, solids, tight_box
 
 if TYPE_CHECKING:
     import trimesh
@@ -56,13 +56,7 @@ class Body:
         """The bounding box of the body's geometry (not padded by tolerances)."""
         if self.mesh is not None:
             return np.array(self.mesh.bounds[0], float), np.array(self.mesh.bounds[1], float)
-        from OCP.Bnd import Bnd_Box
-        from OCP.BRepBndLib import BRepBndLib
-
-        box = Bnd_Box()
-        BRepBndLib.AddOptimal_s(self.shape, box, False, False)
-        lo, hi = box.CornerMin(), box.CornerMax()
-        return np.array([lo.X(), lo.Y(), lo.Z()]), np.array([hi.X(), hi.Y(), hi.Z()])
+        return tight_box(self.shape)
 
 
 def _round_prism(radial: np.ndarray, z: np.ndarray, height: float) -> np.ndarray:

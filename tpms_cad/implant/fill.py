@@ -59,7 +59,7 @@ class FillPlan:
     faces_estimate: int
     origin_given: bool = False  # the user placed the lattice (no shifted retries)
     region: TopoDS_Shape | None = None  # what the lattice is cut to (the body, or the skin's inside)
-    placements: tuple[Placement, ...] = ()  # the default placement's candidates, best (corner) first
+    placements: tuple[Placement, ...] = ()  # the default placement's candidates, best (the plan's corner) first
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
@@ -114,8 +114,14 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
     if origin is None:  # the default: the placement whose cut meets the level surfaces widest
         margin = covering_margin(skin, cell_size)
         slack = np.array(cells) * cell_size - (extent + 2 * margin)
-        ranked = ranked_placements(spec, corner, slack, region, skeleton.planes[:-1] / skeleton.planes[-1])
-        corner = ranked[0].corner
+        ranked = ranked_placements(spec, corner, slack, region, skeleton.planes[:-1] / skeleton.planes[-1],
+                                   lambda c: lattice_box(lo, hi, cell_size, np.array(c), margin))
+        # a placement that needs more cells only within the limits the plan was refused by
+        ranked = [p for p in ranked if p.cells == cells or
+                  (max(p.cells) <= MAX_CELLS and per_cell * math.prod(p.cells) <= max_faces)]
+        corner, cells = ranked[0].corner, ranked[0].cells
+        spec = replace(spec, cells=cells)
+        estimate = per_cell * math.prod(cells)
     inside = points_inside_missing_lattice(body, spec, corner)
     if inside:
         raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
@@ -368,29 +374,31 @@ def _surfaces_apart(a, b) -> float:
         return 0.0
 
 
-def _placement_notes(plan: FillPlan) -> list[str]:
-    """How the default placement was chosen, for the report (nothing when the user placed it)."""
-    if not plan.placements:
+def _placement_notes(plan: FillPlan, used: int) -> list[str]:
+    """How the default placement was chosen (used: the index of the one cut), for the report;
+    nothing when the user placed the lattice."""
+    if plan.origin_given or not plan.placements:
         return []
-    best = plan.placements[0]
-    note = (f"the lattice's corner at {tuple(round(c, 6) for c in best.corner)}: its cut meets the level "
-            f"surfaces at {best.angle:.1f} degrees or more")
+    taken = plan.placements[used]
+    note = (f"the lattice's corner at {tuple(round(c, 6) for c in taken.corner)} (ranked {used + 1} of "
+            f"{len(plan.placements)}): the smallest sampled angle between its cut and the level surfaces is "
+            f"{taken.angle:.1f} degrees" + ("" if taken.planes_clear else "; a face extreme of the cut surface "
+                                            "lies near a box plane (no candidate was clear)"))
     centred = next((p for p in plan.placements if p.centred), None)
-    if centred is not None and centred is not best:
-        note += f" (centred on the body: {centred.angle:.1f}" + (
-            ")" if centred.planes_clear else ", with a face extreme near a box plane)")
+    if centred is not None and centred is not taken:
+        note += f"; centred on the body: {centred.angle:.1f} degrees" + (
+            "" if centred.planes_clear else ", near a box plane")
     return [note]
 
 
 def _placements(plan: FillPlan):
     """(corner, spec) to try: the plan's, then (default origin only) the next RETRIES ranked
-    placements, cells recounted to cover the body (the same counts: they shift within the slack)."""
+    placements with their cell counts."""
     yield plan.corner, plan.spec
-    lo, hi = plan.body.bounds()
-    L = plan.spec.cell_size
+    if plan.origin_given:
+        return
     for other in plan.placements[1:1 + RETRIES]:
-        corner, cells = lattice_box(lo, hi, L, np.array(other.corner), covering_margin(plan.skin, L))
-        yield corner, replace(plan.spec, cells=cells)
+        yield other.corner, replace(plan.spec, cells=other.cells)
 
 
 def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = False) -> FillResult:
@@ -457,7 +465,7 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     progress.step("checking validity, deviation and the cut faces")
     placed_plan = replace(plan, spec=spec, corner=corner)
     check, cut_faces, cut_off = measure(shape, placed_plan, boundaries)
-    check.notes.extend(_placement_notes(plan) + notes)
+    check.notes.extend(_placement_notes(plan, attempt) + notes)
     times["verify"] = time.perf_counter() - t2
     times["total"] = time.perf_counter() - t0
     return FillResult(spec, shape, check, stage_seconds=times, boxes_per_cell=lattice.boxes_per_cell,

@@ -17,26 +17,30 @@ off it did not. So placements with such an extreme are taken only when no other 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from OCP.BRepAdaptor import BRepAdaptor_Surface
+from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_Cylinder, GeomAbs_Plane
 from OCP.TopoDS import TopoDS_Shape
 
-from ..occtools import faces, triangles, triangulation
+from ..occtools import faces, tight_box, triangles, triangulation, uv_nodes
 from ..spec import LatticeSpec
 
 PLANE_CLEARANCE = 0.03  # x cell size: a face extreme this far from every box plane is clear
 EXACT = 1e-6  # x cell size: this close, the extreme is on the plane (the fuzzy boolean's case)
-CANDIDATES = 24  # shifted placements scored besides the centred one
+CANDIDATES = 24  # shifted placements scored besides the centred one, all with its cell counts
+EXTRA = 8  # more, over a whole cell, along axes whose slack cannot clear a plane
 SAMPLES_PER_CELL = 60  # cut-surface samples per cell length (spacing L / 60)
 
 
 @dataclass
 class Placement:
     corner: tuple[float, float, float]
-    angle: float  # degrees: the smallest effective crossing angle (tangency_angle)
+    cells: tuple[int, int, int]  # the cells that cover the body from this corner
+    angle: float  # degrees: the smallest sampled effective crossing angle (tangency_angle)
     planes_clear: bool  # no face extreme of the cut surface near (not on) a box plane
     centred: bool = False  # the lattice centred on the body's box (the unshifted candidate)
 
@@ -48,7 +52,8 @@ def surface_samples(shape: TopoDS_Shape, spacing: float, seed: int = 0) -> tuple
     boundary: chords of a curved edge); every triangle gets points in proportion to its area,
     evaluated on the surface itself (exact, not on the facets). Planes and cylinders are
     evaluated in numpy, other surfaces point by point."""
-    BRepMesh_IncrementalMesh(shape, spacing / 10, False, 0.2, False)
+    shape = BRepBuilderAPI_Copy(shape, False, False).Shape()  # a mesh of its own: the same samples
+    BRepMesh_IncrementalMesh(shape, spacing / 10, False, 0.2, False)  # whatever meshed the body before
     rng = np.random.default_rng(seed)
     points, normals = [], []
     for face in faces(shape):
@@ -56,8 +61,7 @@ def surface_samples(shape: TopoDS_Shape, spacing: float, seed: int = 0) -> tuple
         if meshed is None or not meshed[1].HasUVNodes():
             continue
         nodes, tri, _ = meshed
-        corners = triangles(tri)
-        uv = np.array([[q.X(), q.Y()] for q in (tri.UVNode(i) for i in range(1, tri.NbNodes() + 1))])
+        corners, uv = triangles(tri), uv_nodes(tri)
         e1, e2 = nodes[corners[:, 1]] - nodes[corners[:, 0]], nodes[corners[:, 2]] - nodes[corners[:, 0]]
         area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
         count = rng.poisson(area / spacing ** 2)
@@ -130,15 +134,7 @@ def tangency_angle(spec: LatticeSpec, corner, points: np.ndarray, normals: np.nd
 def face_extremes(shape: TopoDS_Shape) -> list[np.ndarray]:
     """Per axis, the distinct coordinates where planes normal to it touch a face of shape
     (each face's tight bounding box, without tolerances)."""
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
-
-    ends = []
-    for face in faces(shape):
-        box = Bnd_Box()
-        BRepBndLib.AddOptimal_s(face, box, False, False)
-        ends += [_xyz(box.CornerMin()), _xyz(box.CornerMax())]
-    both = np.array(ends) if ends else np.zeros((0, 3))
+    both = np.array([end for face in faces(shape) for end in tight_box(face)]).reshape(-1, 3)
     return [np.unique(np.round(both[:, axis], 12)) for axis in range(3)]
 
 
@@ -157,20 +153,31 @@ def planes_clear(extremes: list[np.ndarray], corner, cell_size: float, fractions
 
 
 def ranked_placements(spec: LatticeSpec, corner, slack: np.ndarray, region: TopoDS_Shape,
-                      fractions: np.ndarray) -> list[Placement]:
-    """The centred corner and CANDIDATES others shifted within +-slack / 2 (slack per axis: how
-    much longer the cells are than what they must cover, so the counts stay), best first: clear
-    planes before near ones, then the widest tangency angle. Seeded: the same inputs give the
-    same placement."""
+                      fractions: np.ndarray, recount: Callable) -> list[Placement]:
+    """The centred corner and CANDIDATES others, best first: clear planes before near ones, the
+    centred cell counts before more cells, then the widest tangency angle. Seeded: the same
+    inputs give the same placement.
+
+    The candidates shift within +-slack / 2 (slack per axis: how much longer the cells are than
+    what they must cover), so they keep the counts and one lattice build serves them all. Where
+    an axis has too little slack to clear a plane (under 2 x PLANE_CLEARANCE cells), EXTRA more
+    shift over a whole cell there, at the price of another cell: recount(corner) -> (corner,
+    cells) counts them."""
     L = spec.cell_size
     points, normals = surface_samples(region, L / SAMPLES_PER_CELL)
     extremes = face_extremes(region)
     rng = np.random.default_rng(1)
     c0 = np.asarray(corner, float)
-    shifts = np.vstack([np.zeros(3), (rng.random((CANDIDATES, 3)) - 0.5) * 0.98 * np.maximum(slack, 0.0)])
+    room = np.maximum(slack, 0.0)
+    shifts = [np.zeros(3)] + list((rng.random((CANDIDATES, 3)) - 0.5) * 0.98 * room)
+    tight = room < 2 * PLANE_CLEARANCE * L
+    if tight.any():
+        u = rng.random((EXTRA, 3))
+        shifts += list(np.where(tight, u * L, (u - 0.5) * 0.98 * room))
+    base = recount(tuple(c0))[1]
     out = []
     for k, s in enumerate(shifts):
-        c = tuple(float(v) for v in c0 + s)
-        out.append(Placement(c, tangency_angle(spec, c, points, normals), planes_clear(extremes, c, L, fractions),
-                             centred=k == 0))
-    return sorted(out, key=lambda p: (not p.planes_clear, -p.angle))
+        c, cells = recount(tuple(float(v) for v in c0 + s))
+        out.append(Placement(c, cells, tangency_angle(spec, c, points, normals),
+                             planes_clear(extremes, c, L, fractions), centred=k == 0))
+    return sorted(out, key=lambda p: (not p.planes_clear, int(np.prod(p.cells)) > int(np.prod(base)), -p.angle))
