@@ -73,8 +73,11 @@ def free_edge_count(shape) -> int:
 def volume(shape, eps: float | None = None) -> float:
     """Volume; eps asks for adaptive integration to that relative error (slow on lattices).
 
-    The default Gauss rule agrees with eps = 1e-9 to 1e-7 relative on our cells, and gives
-    identical numbers for identical geometry, which is what a re-read comparison needs."""
+    The default Gauss rule gives identical numbers for identical geometry, which is what a
+    re-read comparison needs. Since the lean fits (few knots, so few Gauss points) it is 2e-5
+    relative below eps = 1e-11 on the diamond cell and 1.5e-5 on the I-WP (6e-6 and 5e-6 in
+    volume fraction, against the 1e-3 allowed); adaptive integration to 1e-8 costs 12x
+    (diamond) and 4x (I-WP) the time."""
     props = GProp_GProps()
     if eps is None:
         BRepGProp.VolumeProperties_s(shape, props)
