@@ -1,5 +1,6 @@
-"""Where the lattice sits in a body when the user gives no origin: the cell shift, among those
-that keep the cell counts, whose cut meets the level surfaces at the widest angles.
+"""Where the lattice sits in a body when the user gives no origin: the cell shift (within the
+slack of the cell counts where that is enough) whose cut meets the level surfaces at the
+widest angles, clear of near-tangent box planes.
 
 Where the surface the lattice is cut by (the body's, or with a skin its inside's) crosses a
 level surface at a small angle, the cut leaves a thin wedge of material; where it just misses
@@ -52,8 +53,10 @@ def surface_samples(shape: TopoDS_Shape, spacing: float, seed: int = 0) -> tuple
     boundary: chords of a curved edge); every triangle gets points in proportion to its area,
     evaluated on the surface itself (exact, not on the facets). Planes and cylinders are
     evaluated in numpy, other surfaces point by point."""
-    shape = BRepBuilderAPI_Copy(shape, False, False).Shape()  # a mesh of its own: the same samples
-    BRepMesh_IncrementalMesh(shape, spacing / 10, False, 0.2, False)  # whatever meshed the body before
+    # a copy, meshed afresh: the same samples whatever meshed the body before, and no fine
+    # mesh left on the user's body
+    shape = BRepBuilderAPI_Copy(shape, False, False).Shape()
+    BRepMesh_IncrementalMesh(shape, spacing / 10, False, 0.2, False)
     rng = np.random.default_rng(seed)
     points, normals = [], []
     for face in faces(shape):
