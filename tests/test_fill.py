@@ -573,3 +573,22 @@ def test_pinning_moves_the_cut_edges_ends_onto_their_vertices_and_leaves_its_inp
     assert largest_3d_gap(raw) == gap and largest_pcurve_end_offset(raw) == offset and occ_volume(raw) == raw_volume
     assert occ_valid(pinned) and occ_free_edges(pinned) == 0
     assert occ_volume(pinned) == pytest.approx(raw_volume, rel=1e-3)
+
+
+def test_the_fill_builds_the_cells_skeleton_once(monkeypatch):
+    """plan_fill builds one cell's skeleton for its face estimate, and the lattice is built on it
+    (no second build_skeleton); the fill is the same as with a skeleton built afresh."""
+    from dataclasses import replace
+
+    import tpms_cad.brep.cells as cells
+
+    plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2)
+    assert plan.skeleton is not None
+    calls = []
+    real = cells.build_skeleton
+    monkeypatch.setattr(cells, "build_skeleton", lambda *a, **k: calls.append(1) or real(*a, **k))
+    reused = build_fill(plan)
+    assert calls == [] and reused.failures() == []
+    fresh = build_fill(replace(plan, skeleton=None))
+    assert len(calls) == 1
+    assert (fresh.check.faces, fresh.check.volume) == (reused.check.faces, reused.check.volume)

@@ -29,6 +29,7 @@ if TYPE_CHECKING:  # OCC and the B-rep modules load in build_brep: `tpms-cad stl
     from OCP.TopoDS import TopoDS_Shape
 
     from .analysis.verify import BrepCheck
+    from .brep.topology import CellSkeleton
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
 # each level curve CURVE_SHARE (by the fits' own estimates); an edge's tolerance covers the
@@ -121,7 +122,7 @@ class BrepResult:
 
 
 def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | None = None,
-               progress: Progress | None = None) -> BrepResult:
+               progress: Progress | None = None, skeleton: CellSkeleton | None = None) -> BrepResult:
     """Fit, assemble and measure: every chart and curve with the fewest poles that keep its
     share of the tolerance, fitted again with smaller shares (up to three fits) when the
     independent check finds a face beyond DEVIATION_SHARE or a volume-fraction bias.
@@ -131,6 +132,8 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         keep_fragments: keep the small corner pieces a periodic cut leaves as extra solids
             (dropped and reported otherwise).
         boxes: cut each cell into boxes x boxes x boxes instead of the type's own planes.
+        skeleton: the cell's skeleton already built for this spec (it may differ only in its
+            cell counts: a fill plans with one), so it is not built again.
     Returns:
         BrepResult: the OCC shape, everything measured, failures() (empty when it passed).
     Raises:
@@ -143,10 +146,11 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
                          "into one solid, and kept corner fragments would be extra solids",
                          param="keep_fragments")
     with one_blas_thread():
-        return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet())
+        return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet(), skeleton)
 
 
-def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress) -> BrepResult:
+def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress,
+                skeleton: CellSkeleton | None = None) -> BrepResult:
     from .analysis.verify import check_brep, volume
     from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
     from .brep.cells import build_skeleton
@@ -155,7 +159,10 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
-    sk = build_skeleton(spec, m=boxes)
+    if skeleton is not None and boxes is None and replace(skeleton.spec, cells=spec.cells) == spec:
+        sk = replace(skeleton, spec=spec)  # the cell is the same: only assemble reads the counts
+    else:
+        sk = build_skeleton(spec, m=boxes)
     times["skeleton"] = time.perf_counter() - t0
     share = 1.0
     for attempt in range(1, 4):

@@ -27,6 +27,7 @@ from OCP.TopoDS import TopoDS, TopoDS_Shape
 
 from ..analysis.verify import BrepCheck, check_brep, judge, level_set_distance, volume
 from ..api import BrepResult, build_brep
+from ..brep.topology import CellSkeleton
 from ..errors import InputError, ValidationError
 from ..occtools import faces, shells, solids, triangulation
 from ..progress import Progress
@@ -60,6 +61,7 @@ class FillPlan:
     origin_given: bool = False  # the user placed the lattice (no shifted retries)
     region: TopoDS_Shape | None = None  # what the lattice is cut to (the body, or the skin's inside)
     placements: tuple[Placement, ...] = ()  # the default placement's candidates, best (the plan's corner) first
+    skeleton: CellSkeleton | None = None  # the cell's, built for the face estimate: the lattice reuses it
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
@@ -127,7 +129,7 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
                          "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
                          param="origin")
-    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region, tuple(ranked))
+    return FillPlan(body, spec, corner, skin, estimate, origin is not None, region, tuple(ranked), skeleton)
 
 
 def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> int:
@@ -421,7 +423,7 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     for attempt, (corner, spec) in enumerate(_placements(plan)):
         t1 = time.perf_counter()
         if spec.cells not in built:
-            built[spec.cells] = build_brep(spec, progress=progress)
+            built[spec.cells] = build_brep(spec, progress=progress, skeleton=plan.skeleton)
         lattice = built[spec.cells]
         failed = lattice.failures()
         if failed and not force:
