@@ -127,3 +127,26 @@ def test_a_body_without_slack_may_take_another_cell_to_clear_the_planes():
     base = np.prod(next(p for p in plan.placements if p.centred).cells)
     ranks = [(not p.planes_clear, np.prod(p.cells) > base) for p in plan.placements]
     assert ranks == sorted(ranks)
+
+
+def test_the_note_names_the_placement_cut_and_the_centred_one():
+    """After a retry the note is about the placement actually cut (its rank and angle), and it
+    says when the centred one was near a box plane; with a user's origin there is no note."""
+    from types import SimpleNamespace
+
+    from tpms_cad.implant.fill import _placement_notes
+    from tpms_cad.implant.placement import Placement
+
+    ranked = (Placement((0.1, 0.2, 0.3), (4, 4, 3), 16.3, True),
+              Placement((0.4, 0.5, 0.6), (4, 4, 3), 12.0, True),
+              Placement((0.0, 0.0, 0.0), (4, 4, 3), 13.2, False, centred=True))
+    plan = SimpleNamespace(origin_given=False, placements=ranked)
+    second = _placement_notes(plan, 1)[0]
+    assert "(0.4, 0.5, 0.6) (ranked 2 of 3)" in second and "is 12.0 degrees" in second
+    assert second.endswith("centred on the body: 13.2 degrees, near a box plane")
+    third = _placement_notes(plan, 2)[0]
+    assert third.endswith("lies near a box plane") and "centred on the body" not in third
+    near = tuple(Placement(p.corner, p.cells, p.angle, False, p.centred) for p in ranked)
+    assert _placement_notes(SimpleNamespace(origin_given=False, placements=near), 0)[0].endswith(
+        "(no candidate was clear); centred on the body: 13.2 degrees, near a box plane")
+    assert _placement_notes(SimpleNamespace(origin_given=True, placements=ranked), 0) == []

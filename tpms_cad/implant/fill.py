@@ -384,8 +384,10 @@ def _placement_notes(plan: FillPlan, used: int) -> list[str]:
     taken = plan.placements[used]
     note = (f"the lattice's corner at {tuple(round(c, 6) for c in taken.corner)} (ranked {used + 1} of "
             f"{len(plan.placements)}): the smallest sampled angle between its cut and the level surfaces is "
-            f"{taken.angle:.1f} degrees" + ("" if taken.planes_clear else "; a face extreme of the cut surface "
-                                            "lies near a box plane (no candidate was clear)"))
+            f"{taken.angle:.1f} degrees")
+    if not taken.planes_clear:
+        note += "; a face extreme of the cut surface lies near a box plane" + (
+            "" if any(p.planes_clear for p in plan.placements) else " (no candidate was clear)")
     centred = next((p for p in plan.placements if p.centred), None)
     if centred is not None and centred is not taken:
         note += f"; centred on the body: {centred.angle:.1f} degrees" + (
