@@ -17,11 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from OCP.BRep import BRep_Builder
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeVertex
-from OCP.BRepGProp import BRepGProp
 from OCP.Geom import Geom_Plane
 from OCP.Geom2d import Geom2d_Line
 from OCP.gp import gp_Ax3, gp_Dir, gp_Dir2d, gp_Pnt, gp_Pnt2d, gp_Vec
-from OCP.GProp import GProp_GProps
 from OCP.TopoDS import (
     TopoDS,
     TopoDS_Compound,
@@ -34,6 +32,7 @@ from OCP.TopoDS import (
 )
 from skimage.measure import points_in_poly
 
+from ..analysis.verify import volume
 from ..errors import ValidationError
 from ..progress import Progress
 from .fit import SplineCurve
@@ -344,7 +343,7 @@ def _make_solids(asm: Assembly, keep: bool, smallest: float) -> None:
             asm.solids.append(solid)
             asm.kept.update(members)
             continue
-        vol = shape_volume(solid)
+        vol = volume(solid)
         if vol < 0:
             raise ValidationError("a shell of the B-rep came out inside-out (negative volume)")
         if vol >= smallest:
@@ -352,12 +351,6 @@ def _make_solids(asm: Assembly, keep: bool, smallest: float) -> None:
             asm.kept.update(members)
         else:
             asm.dropped.append(vol)
-
-
-def shape_volume(shape) -> float:
-    props = GProp_GProps()
-    BRepGProp.VolumeProperties_s(shape, props)
-    return props.Mass()
 
 
 def as_compound(shapes: list) -> TopoDS_Compound:

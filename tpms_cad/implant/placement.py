@@ -17,6 +17,7 @@ off it did not. So placements with such an extreme are taken only when no other 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -177,10 +178,10 @@ def ranked_placements(spec: LatticeSpec, corner, slack: np.ndarray, region: Topo
     if tight.any():
         u = rng.random((EXTRA, 3))
         shifts += list(np.where(tight, u * L, (u - 0.5) * 0.98 * room))
-    base = recount(tuple(c0))[1]
     out = []
     for k, s in enumerate(shifts):
         c, cells = recount(tuple(float(v) for v in c0 + s))
         out.append(Placement(c, cells, tangency_angle(spec, c, points, normals),
                              planes_clear(extremes, c, L, fractions), centred=k == 0))
-    return sorted(out, key=lambda p: (not p.planes_clear, int(np.prod(p.cells)) > int(np.prod(base)), -p.angle))
+    base = math.prod(out[0].cells)  # the centred corner's
+    return sorted(out, key=lambda p: (not p.planes_clear, math.prod(p.cells) > base, -p.angle))
