@@ -17,12 +17,19 @@ from tpms_cad import api
 ROOT = Path(__file__).resolve().parents[1]
 # The two documents build the same cells (the diamond 0.6 cell, the 2x2x2 gyroid 0.7): each set of
 # inputs is built once for both, as tests/helpers.built does for the rest of the suite.
-_BUILD_ONCE = functools.lru_cache(maxsize=None)(api.build_brep)
+# A fill's lattice comes with its plan's cell skeleton, which is not hashable: those calls are
+# built as asked (no fill is built twice here).
+_BUILD_BREP = api.build_brep
+_BUILT = functools.lru_cache(maxsize=None)(_BUILD_BREP)
+
+
+def _build_once(spec, *args, skeleton=None, **kw):
+    return _BUILT(spec, *args, **kw) if skeleton is None else _BUILD_BREP(spec, *args, skeleton=skeleton, **kw)
 
 
 @pytest.fixture(autouse=True)
 def _shared_builds(monkeypatch):
-    monkeypatch.setattr(api, "build_brep", _BUILD_ONCE)
+    monkeypatch.setattr(api, "build_brep", _build_once)
 
 
 def _blocks(path: Path, language: str) -> list[str]:
