@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from helpers import occ_free_edges, occ_read_step, occ_valid, occ_volume, run_cli
 
-from tpms_cad.errors import InputError
+from tpms_cad.errors import InputError, ValidationError
 from tpms_cad.implant import bodies
 from tpms_cad.implant.fill import build_fill, plan_fill
 from tpms_cad.implant.implicit import fill_mesh
 from tpms_cad.io.step import export_step
+from tpms_cad.occtools import faces
 
 POINTS = 2_000_000
 
@@ -271,7 +272,6 @@ def _open_box_step(path):
     from OCP.TopoDS import TopoDS_Shell
 
     from tpms_cad import export_step
-    from tpms_cad.occtools import faces
 
     shell, builder = TopoDS_Shell(), BRep_Builder()
     builder.MakeShell(shell)
@@ -592,3 +592,35 @@ def test_the_fill_builds_the_cells_skeleton_once(monkeypatch):
     fresh = build_fill(replace(plan, skeleton=None))
     assert len(calls) == 1
     assert (fresh.check.faces, fresh.check.volume) == (reused.check.faces, reused.check.volume)
+
+
+def test_the_covering_lattice_is_the_lattice_with_its_cell_measured():
+    """build_covering_lattice lays out the same faces as build_brep over the plan's cells (same
+    count, volume to 1e-12), a valid solid with no free edges, and its result is the one cell's
+    measure (its face count and volume are the unit cell's), without the whole lattice's checks."""
+    from dataclasses import replace
+
+    from tpms_cad.api import build_brep, build_covering_lattice
+
+    plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2)
+    assert max(plan.spec.cells) > 1
+    shape, cell = build_covering_lattice(plan.spec, skeleton=plan.skeleton)
+    whole = build_brep(plan.spec)
+    assert whole.check.faces == sum(1 for _ in faces(shape))
+    assert occ_volume(shape) == pytest.approx(whole.check.volume, rel=1e-12)
+    assert occ_valid(shape) and occ_free_edges(shape) == 0
+    unit = build_brep(replace(plan.spec, cells=(1, 1, 1)))
+    assert (cell.check.faces, cell.spec.cells) == (unit.check.faces, (1, 1, 1))
+    assert cell.check.volume == pytest.approx(unit.check.volume, rel=1e-12) and cell.failures() == []
+
+
+def test_a_fill_refuses_a_lattice_whose_cell_fails_its_checks(monkeypatch):
+    """The cell's failures stop the fill before any boolean (the checks are stubbed to fail)."""
+    import tpms_cad.analysis.verify as verify
+    import tpms_cad.implant.fill as fill
+
+    plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2)
+    monkeypatch.setattr(verify, "judge", lambda *a, **k: ["a stubbed failure"])
+    monkeypatch.setattr(fill, "common", lambda *a, **k: pytest.fail("a boolean ran"))
+    with pytest.raises(ValidationError, match=r"cell failed its checks \(a stubbed failure\)"):
+        build_fill(plan)

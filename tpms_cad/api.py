@@ -29,6 +29,7 @@ if TYPE_CHECKING:  # OCC and the B-rep modules load in build_brep: `tpms-cad stl
     from OCP.TopoDS import TopoDS_Shape
 
     from .analysis.verify import BrepCheck
+    from .brep.assemble import TemplateFit
     from .brep.topology import CellSkeleton
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
@@ -146,11 +147,38 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
                          "into one solid, and kept corner fragments would be extra solids",
                          param="keep_fragments")
     with one_blas_thread():
-        return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet(), skeleton)
+        return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet(), skeleton)[0]
+
+
+def build_covering_lattice(spec: LatticeSpec, progress: Progress | None = None,
+                           skeleton: CellSkeleton | None = None) -> tuple[TopoDS_Shape, BrepResult]:
+    """A fill's lattice, and the measure of its cell: fitted and checked as one cell (build_brep
+    on 1x1x1: validity, free edges, volume fraction, deviation, refits), then laid out over
+    spec.cells without those checks on the whole, because the fill checks the whole of what
+    it cuts from it. On the 6x6x3 gyroid cylinder the lattice's own whole checks (BRepCheck,
+    volume and edge tolerances of 10,600 faces) took 17 s of 28.
+
+    skeleton: as in build_brep (the fill plan's). Returns (the lattice's OCC shape, the
+    cell's BrepResult: its failures() are the lattice's, since every cell is a translated copy)."""
+    from .brep.assemble import as_compound, assemble_lattice
+    from .brep.pool import one_blas_thread
+
+    if spec.plates:
+        raise InputError("a covering lattice has no plates", param="plates")
+    progress = progress or Progress.quiet()
+    with one_blas_thread():
+        cell, sk, fit = _build_brep(replace(spec, cells=(1, 1, 1)), False, None, progress, skeleton)
+        t0 = time.perf_counter()
+        asm = assemble_lattice(replace(sk, spec=spec), fit, spec.cells, progress=progress)
+    if not asm.solids:
+        raise ValidationError("no solid was built")
+    cell.stage_seconds["assemble"] += time.perf_counter() - t0
+    cell.stage_seconds["total"] += time.perf_counter() - t0
+    return (asm.solids[0] if len(asm.solids) == 1 else as_compound(asm.solids)), cell
 
 
 def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress,
-                skeleton: CellSkeleton | None = None) -> BrepResult:
+                skeleton: CellSkeleton | None = None) -> tuple[BrepResult, CellSkeleton, TemplateFit]:
     from .analysis.verify import check_brep, volume
     from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
     from .brep.cells import build_skeleton
@@ -200,7 +228,7 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
     poles = max((int(np.prod(cs.poles)) for cs in fit.surfaces), default=0)
     result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share, fuse_error)
     times["total"] = time.perf_counter() - t0
-    return result
+    return result, sk, fit
 
 
 def _build(type: str | None, cells, **kw) -> Solid | Compound:

@@ -3,7 +3,7 @@ cut to the body, with an optional solid skin; then the same kind of checks as a 
 
 Plan first (plan_fill: every input checked, the cell count and a face estimate from one cell's
 skeleton, refused past a stated limit before any B-rep is built), then build_fill: the lattice
-B-rep (build_brep, which must pass its own checks), moved to the lattice's origin, cut by
+B-rep (build_covering_lattice: its cell must pass build_brep's checks), moved to the lattice's origin, cut by
 OCCT (implant/cut.py), its floating pieces dropped and reported, and measured: validity,
 one solid, free edges, volume, the lattice faces' deviation from the level sets, and the cut
 faces' distance from the body's surface.
@@ -26,7 +26,7 @@ from OCP.TopAbs import TopAbs_IN, TopAbs_ON
 from OCP.TopoDS import TopoDS, TopoDS_Shape
 
 from ..analysis.verify import BrepCheck, check_brep, judge, level_set_distance, volume
-from ..api import BrepResult, build_brep
+from ..api import BrepResult, build_covering_lattice
 from ..brep.topology import CellSkeleton
 from ..errors import InputError, ValidationError
 from ..occtools import faces, shells, solids, triangulation
@@ -421,19 +421,19 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     body_volume = volume(body.shape)
     region = plan.region if plan.region is not None else cut_region(body, t)
     region_volume = volume(region) if t else body_volume
-    built: dict[tuple, BrepResult] = {}
+    built: dict[tuple, tuple[TopoDS_Shape, BrepResult]] = {}
     for attempt, (corner, spec) in enumerate(_placements(plan)):
         t1 = time.perf_counter()
         if spec.cells not in built:
-            built[spec.cells] = build_brep(spec, progress=progress, skeleton=plan.skeleton)
-        lattice = built[spec.cells]
+            built[spec.cells] = build_covering_lattice(spec, progress=progress, skeleton=plan.skeleton)
+        covering, lattice = built[spec.cells]
         failed = lattice.failures()
         if failed and not force:
-            raise ValidationError(f"the covering lattice failed its checks ({'; '.join(failed)})")
+            raise ValidationError(f"the covering lattice's cell failed its checks ({'; '.join(failed)})")
         times["lattice"] = times.get("lattice", 0.0) + time.perf_counter() - t1
         t1 = time.perf_counter()
         fuzzy = FUZZY_SHARE * spec.tolerance
-        part, part_volume, share = _lattice_part(moved(lattice.occ, corner), region, region_volume, fuzzy, t,
+        part, part_volume, share = _lattice_part(moved(covering, corner), region, region_volume, fuzzy, t,
                                                  progress)
         times["booleans"] = times.get("booleans", 0.0) + time.perf_counter() - t1
         if abs(share - spec.volume_fraction) <= FILL_FRACTION_ERROR and solids(part):
