@@ -418,6 +418,25 @@ def test_a_body_in_a_pore_misses_the_lattice(small_sphere, suffix, tmp_path):
         assert out.exists()
 
 
+@pytest.mark.parametrize("suffix", [".step", ".stl"])
+def test_a_skin_whose_inside_sits_in_a_pore_misses_the_lattice(suffix, tmp_path):
+    """Primitive sheet at porosity 0.9 in 8 mm cells, a cell corner at the centre of a cylinder
+    D 8 x H 8: the sheet's nearest points lie ~3.3 mm from the corner, inside the body (whose
+    rim reaches 5.7 mm) but outside a 2 mm skin's inside (2.8 mm at most). Without the check
+    the implant would be skin alone; with a 1 mm skin the inside reaches the sheet."""
+    out = tmp_path / f"x{suffix}"
+    args = ["--cylinder", 8, 8, "--type", "primitive", "--porosity", 0.9, "--cell-size", 8, "--origin", 4, 4, 4,
+            "-o", out]
+    r = run_cli("fill", *args, "--skin", 2)
+    assert r.returncode == 2, r.stderr
+    assert "the inside of cylinder D 8 x H 8 mm's 2 mm skin misses the lattice" in r.stderr, r.stderr
+    assert "a thinner skin" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+    if suffix == ".stl":  # a thinner skin's inside meets the sheet
+        r = run_cli("fill", *args, "--skin", 1, "-q")
+        assert r.returncode == 0 and out.exists(), r.stderr
+
+
 def test_a_skin_on_a_mesh_body_is_stl_work(small_sphere, tmp_path):
     out = tmp_path / "x.step"
     r = run_cli("fill", "--body", small_sphere, "--cell-size", 0.5, "--skin", 0.1, "-o", out)

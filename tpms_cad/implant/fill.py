@@ -124,17 +124,21 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         corner, cells = ranked[0].corner, ranked[0].cells
         spec = replace(spec, cells=cells)
         estimate = per_cell * math.prod(cells)
-    inside = points_inside_missing_lattice(body, spec, corner)
+    inside = points_inside_missing_lattice(body, spec, corner, skin, region)
     if inside:
-        raise InputError(f"{body.name} misses the lattice: none of {inside} sample points inside it lies in the "
-                         "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells",
-                         param="origin")
+        what = f"the inside of {body.name}'s {skin:g} mm skin" if skin else body.name
+        raise InputError(f"{what} misses the lattice: none of {inside} sample points inside it lies in the "
+                         "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells"
+                         + (" or a thinner skin" if skin else ""), param="origin")
     return FillPlan(body, spec, corner, skin, estimate, origin is not None, region, tuple(ranked), skeleton)
 
 
-def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int = SHARE_SAMPLES) -> int:
-    """0 unless the body seems to sit in a pore; then how many of n seeded random points of its
-    box lie inside it (all outside the lattice's material). OCCT's booleans play no part.
+def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, skin: float = 0.0,
+                                  region: TopoDS_Shape | None = None, n: int = SHARE_SAMPLES) -> int:
+    """0 unless the body (with a skin: the skin's inside, region, where the lattice goes) seems
+    to sit in a pore; then how many of n seeded random points of the body's box lie inside it
+    (all outside the lattice's material). OCCT's booleans play no part. A skin's inside that
+    missed would make an implant of skin alone.
 
     The lattice's points are classified first, and one inside the body settles it (a normal
     body costs a few classifications); only when none is do the others get counted, and the
@@ -144,11 +148,11 @@ def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, n: int 
     points = lo + np.random.default_rng(0).random((n, 3)) * (hi - lo)
     in_lattice = spec.network.inside(spec.surface.field(points - np.asarray(corner), spec.cell_size), spec.level)
     if body.distance is not None:
-        inside = body.distance(points) < 0
+        inside = body.distance(points) < -skin
         if (inside & in_lattice).any():
             return 0
     else:
-        classifier = BRepClass3d_SolidClassifier(body.shape)
+        classifier = BRepClass3d_SolidClassifier(region if skin and region is not None else body.shape)
         if any(_state(classifier, p, 1e-9) == TopAbs_IN for p in points[in_lattice]):
             return 0
         inside = np.array([_state(classifier, p, 1e-9) == TopAbs_IN for p in points[~in_lattice]], bool)

@@ -171,10 +171,12 @@ def fill_mesh(body: Body, spec, corner: tuple[float, float, float], skin: float,
     t1 = time.perf_counter()
     shifted = [a - c for a, c in zip(axes, corner)]
     phi = np.empty_like(d_body)
+    lattice_inside = False  # any sample in the lattice's material within the body (a skin's inside)
     with progress.bar("sampling the lattice", total=len(axes[0])) as bar:
         for i, x in enumerate(shifted[0]):
             pts = np.stack(np.broadcast_arrays(x, shifted[1][:, None], shifted[2][None, :]), axis=-1)
             d_net = network_distance(spec, pts.reshape(-1, 3)).reshape(pts.shape[:-1])
+            lattice_inside = lattice_inside or bool((np.maximum(d_body[i] + skin, d_net) < 0).any())
             solid = d_net if not skin else np.minimum(d_net, -d_body[i] - skin)
             phi[i] = np.maximum(d_body[i], solid)
             bar.update()
@@ -187,9 +189,11 @@ def fill_mesh(body: Body, spec, corner: tuple[float, float, float], skin: float,
     if not (d_body < 0).any():
         raise InputError(f"no sample of the grid lies inside {body.name} (thinner than a sample, {h:.3g} mm): "
                          "a higher --resolution", param="resolution")
-    if not (phi < 0).any():
-        raise InputError(f"{body.name} misses the lattice: no sample inside it lies in the lattice's material (it "
-                         "sits in a pore): move the lattice (--origin) or use smaller cells", param="origin")
+    if not lattice_inside:  # with a skin, phi < 0 in the skin alone: an implant of skin, no lattice
+        what = f"the inside of {body.name}'s {skin:g} mm skin" if skin else body.name
+        raise InputError(f"{what} misses the lattice: no sample inside it lies in the lattice's material (it "
+                         "sits in a pore): move the lattice (--origin) or use smaller cells"
+                         + (" or a thinner skin" if skin else ""), param="origin")
     progress.step("marching cubes")
     verts, tris, _, _ = marching_cubes(phi, level=0.0, spacing=(h, h, h), gradient_direction="ascent")
     del phi
