@@ -55,7 +55,8 @@ def _check_case(name, porosity, cells, tmp_path, tolerance=None, first_fit=True)
     rc = check_brep(again.wrapped)
     assert rc.valid and rc.solids == 1 and rc.free_edges == 0
     assert rc.faces == c.faces  # the reader split or merged nothing
-    assert abs(volume(again.wrapped, 1e-9) / volume(result.shape.wrapped, 1e-9) - 1) < 1e-6
+    # adaptive to 1e-7: within 7e-8 of the 1e-9 integral on I-WP 0.5 (2.1 s a call against 4.8 s), enough to see 1e-6
+    assert abs(volume(again.wrapped, 1e-7) / volume(result.shape.wrapped, 1e-7) - 1) < 1e-6
     params = read_step_parameters(path)
     assert params["surface"] == name and float(params["porosity"]) == pytest.approx(porosity)
     assert float(params["level"]) == pytest.approx(spec.level, rel=1e-9)
@@ -102,6 +103,25 @@ def test_a_fit_that_misses_its_share_is_fitted_again(monkeypatch):
     assert result.fit_attempts > 1 and result.fit_share < 0.6
     assert result.check.deviation_max <= DEVIATION_SHARE * spec.tolerance < first.check.deviation_max * 10
     assert result.failures() == []
+
+
+def test_the_smallest_face_area_is_exact_whether_or_not_the_faces_are_meshed(monkeypatch):
+    """A box less a hole, one edge chamfered by 0.01 mm (the smallest face, 0.01 x sqrt 2 x 2 mm):
+    without a triangulation every face is integrated; meshed coarsely, the triangulated areas
+    screen the faces and only the chamfer is integrated, to the same value."""
+    from build123d import Box, Cylinder, chamfer
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+
+    import tpms_cad.analysis.verify as verify
+
+    shape = chamfer((Box(2, 2, 2) - Cylinder(0.5, 2)).edges().sort_by()[0], 0.01).wrapped
+    calls = []
+    real = verify.face_area
+    monkeypatch.setattr(verify, "face_area", lambda f, eps=1e-3: calls.append(1) or real(f, eps))
+    assert verify.smallest_face_area(shape) == pytest.approx(0.02 * 2 ** 0.5, rel=1e-9) and len(calls) == 8
+    BRepMesh_IncrementalMesh(shape, 0.3, False, 0.5, False)
+    calls.clear()
+    assert verify.smallest_face_area(shape) == pytest.approx(0.02 * 2 ** 0.5, rel=1e-9) and len(calls) == 1
 
 
 def _plane_faces(shape):

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from OCP.BRep import BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepCheck import BRepCheck_Analyzer
 from OCP.BRepGProp import BRepGProp
@@ -19,6 +20,7 @@ from OCP.GeomAbs import GeomAbs_Plane
 from OCP.GProp import GProp_GProps
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp_Explorer
+from OCP.TopLoc import TopLoc_Location
 
 from ..field.surfaces import Surface
 from ..occtools import edge_face_map, faces, max_tolerance, triangles, triangulation, uv_nodes
@@ -95,6 +97,29 @@ def face_area(face, eps: float = 1e-3) -> float:
     props = GProp_GProps()
     BRepGProp.SurfaceProperties_s(face, props, eps, True)
     return props.Mass()
+
+
+# faces whose triangulated area is below this many times the least are integrated (the
+# triangulated areas were within -11 % / +2 % of the exact ones on a D 10 cylinder fill)
+AREA_SCREEN = 4.0
+
+
+def smallest_face_area(shape) -> float:
+    """The least face_area of the shape's faces (inf without faces). When every face carries a
+    triangulation (a fill's check meshes first), OCCT's triangulated areas pick the few faces
+    worth integrating: on the 5,303 faces of a D 10 cylinder fill 0.1 s instead of 2.8 s."""
+    fs = list(faces(shape))
+    if not fs:
+        return float("inf")
+    location = TopLoc_Location()
+    if any(BRep_Tool.Triangulation_s(f, location) is None for f in fs):
+        return min(face_area(f) for f in fs)
+    rough = np.empty(len(fs))
+    for k, f in enumerate(fs):
+        props = GProp_GProps()
+        BRepGProp.SurfaceProperties_s(f, props, False, True)  # UseTriangulation
+        rough[k] = props.Mass()
+    return min(face_area(fs[k]) for k in np.flatnonzero(rough <= AREA_SCREEN * rough.min()))
 
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
@@ -187,7 +212,7 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
         k = _surface_kind(face)
         kinds[k] = kinds.get(k, 0) + 1
     measured = shape if sample is None else sample
-    smallest = min((face_area(face) for face in faces(measured)), default=np.inf)
+    smallest = smallest_face_area(measured)
     result = BrepCheck(
         valid=bool(BRepCheck_Analyzer(shape).IsValid()),
         solids=_count(shape, TopAbs_SOLID),

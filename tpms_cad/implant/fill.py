@@ -294,9 +294,9 @@ def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, in
 
     spec = plan.spec
     L, tol = spec.cell_size, spec.tolerance
+    BRepMesh_IncrementalMesh(shape, 0.02 * L, False, 0.3, False)  # first: check_brep screens face areas on it
     check = check_brep(shape)
     classifiers = [BRepClass3d_SolidClassifier(b) for b in boundaries]
-    BRepMesh_IncrementalMesh(shape, 0.02 * L, False, 0.3, False)
     lattice_pts, cut_faces, cut_off = [], 0, 0
     body_has_splines = any(BRepAdaptor_Surface(f).GetType() == GeomAbs_BSplineSurface for f in faces(plan.body.shape))
     for face in faces(shape):
