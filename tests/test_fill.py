@@ -596,9 +596,8 @@ def test_pinning_moves_the_cut_edges_ends_onto_their_vertices_and_leaves_its_inp
 
 def test_the_fill_builds_the_cells_skeleton_once(monkeypatch):
     """plan_fill builds one cell's skeleton for its face estimate, and the lattice is built on it
-    (no second build_skeleton); the fill is the same as with a skeleton built afresh."""
-    from dataclasses import replace
-
+    (no second build_skeleton). That the lattice on it is the one a fresh skeleton gives is
+    the next test's (build_brep builds its own)."""
     import tpms_cad.brep.cells as cells
 
     plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2)
@@ -608,15 +607,13 @@ def test_the_fill_builds_the_cells_skeleton_once(monkeypatch):
     monkeypatch.setattr(cells, "build_skeleton", lambda *a, **k: calls.append(1) or real(*a, **k))
     reused = build_fill(plan)
     assert calls == [] and reused.failures() == []
-    fresh = build_fill(replace(plan, skeleton=None))
-    assert len(calls) == 1
-    assert (fresh.check.faces, fresh.check.volume) == (reused.check.faces, reused.check.volume)
 
 
 def test_the_covering_lattice_is_the_lattice_with_its_cell_measured():
     """build_covering_lattice lays out the same faces as build_brep over the plan's cells (same
-    count, volume to 1e-12), a valid solid with no free edges, and its result is the one cell's
-    measure (its face count and volume are the unit cell's), without the whole lattice's checks."""
+    count, volume to 1e-12; build_brep builds its own skeleton, the covering lattice takes the
+    plan's), a valid solid with no free edges, and its result is the one cell's measure (its
+    face count and volume are the unit cell's), without the whole lattice's checks."""
     from dataclasses import replace
 
     from tpms_cad.api import build_brep, build_covering_lattice
