@@ -110,9 +110,14 @@ def test_the_smallest_face_area_is_exact_whether_or_not_the_faces_are_meshed(mon
     without a triangulation every face is integrated; meshed coarsely, the triangulated areas
     screen the faces and only the chamfer is integrated, to the same value."""
     from build123d import Box, Cylinder, chamfer
+    from OCP.BRepAdaptor import BRepAdaptor_Surface
+    from OCP.BRepGProp import BRepGProp
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.GeomAbs import GeomAbs_Cylinder
+    from OCP.GProp import GProp_GProps
 
     import tpms_cad.analysis.verify as verify
+    from tpms_cad.occtools import faces
 
     shape = chamfer((Box(2, 2, 2) - Cylinder(0.5, 2)).edges().sort_by()[0], 0.01).wrapped
     calls = []
@@ -122,6 +127,11 @@ def test_the_smallest_face_area_is_exact_whether_or_not_the_faces_are_meshed(mon
     BRepMesh_IncrementalMesh(shape, 0.3, False, 0.5, False)
     calls.clear()
     assert verify.smallest_face_area(shape) == pytest.approx(0.02 * 2 ** 0.5, rel=1e-9) and len(calls) == 1
+    # the screen read the triangulation: the hole's coarse facets miss its area by 0.2 %
+    hole = next(f for f in faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Cylinder)
+    props = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(hole, props, False, True)
+    assert abs(props.Mass() / real(hole, 1e-9) - 1) > 1e-3
 
 
 def _plane_faces(shape):

@@ -437,6 +437,15 @@ def test_a_skin_whose_inside_sits_in_a_pore_misses_the_lattice(suffix, tmp_path)
         assert r.returncode == 0 and out.exists(), r.stderr
 
 
+def test_a_skins_inside_thinner_than_a_sample_asks_for_resolution_not_a_move(tmp_path):
+    """Cylinder D 2 x H 2 with a 0.9 mm skin: its inside (r 0.1 mm, 0.2 mm high) holds no sample
+    at 0.25 mm; the cure is the resolution, not --origin (it is not a pore)."""
+    out = tmp_path / "x.stl"
+    r = run_cli("fill", "--cylinder", 2, 2, "--cell-size", 2, "--skin", 0.9, "--resolution", 8, "-o", out)
+    assert r.returncode == 2 and "lies in the inside of cylinder D 2 x H 2 mm's 0.9 mm skin" in r.stderr, r.stderr
+    assert "higher --resolution" in r.stderr and "misses" not in r.stderr and not out.exists()
+
+
 def test_a_skin_on_a_mesh_body_is_stl_work(small_sphere, tmp_path):
     out = tmp_path / "x.step"
     r = run_cli("fill", "--body", small_sphere, "--cell-size", 0.5, "--skin", 0.1, "-o", out)

@@ -159,7 +159,10 @@ def build_covering_lattice(spec: LatticeSpec, progress: Progress | None = None,
     volume and edge tolerances of 10,600 faces) took 17 s of 28.
 
     skeleton: as in build_brep (the fill plan's). Returns (the lattice's OCC shape, the
-    cell's BrepResult: its failures() are the lattice's, since every cell is a translated copy)."""
+    cell's BrepResult). The cell's checks cover the charts every cell repeats; the lattice's
+    outer caps and the joins between cells are checked only on the cut result. Corner
+    fragments are dropped from the lattice as build_brep drops them (not reported: the cut
+    decides what is left of the corners)."""
     from .brep.assemble import as_compound, assemble_lattice
     from .brep.pool import one_blas_thread
 

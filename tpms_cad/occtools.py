@@ -86,6 +86,11 @@ def run_boolean(op, arguments: list[TopoDS_Shape], tools: list[TopoDS_Shape], wh
     return op.Shape()
 
 
+def has_triangulation(face: TopoDS_Face) -> bool:
+    """Whether BRepMesh has meshed the face."""
+    return BRep_Tool.Triangulation_s(face, TopLoc_Location()) is not None
+
+
 def triangulation(face: TopoDS_Face):
     """(nodes as an (n, 3) array in place, the Poly_Triangulation, its placement) of a face
     meshed by BRepMesh, or None if it has no mesh."""

@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from OCP.BRep import BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepCheck import BRepCheck_Analyzer
 from OCP.BRepGProp import BRepGProp
@@ -20,10 +19,9 @@ from OCP.GeomAbs import GeomAbs_Plane
 from OCP.GProp import GProp_GProps
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp_Explorer
-from OCP.TopLoc import TopLoc_Location
 
 from ..field.surfaces import Surface
-from ..occtools import edge_face_map, faces, max_tolerance, triangles, triangulation, uv_nodes
+from ..occtools import edge_face_map, faces, has_triangulation, max_tolerance, triangles, triangulation, uv_nodes
 from ..spec import Planes
 
 
@@ -99,27 +97,34 @@ def face_area(face, eps: float = 1e-3) -> float:
     return props.Mass()
 
 
-# faces whose triangulated area is below this many times the least are integrated (the
-# triangulated areas were within -11 % / +2 % of the exact ones on a D 10 cylinder fill)
+# faces whose triangulated area is below this many times the least exact one found are
+# integrated (triangulated areas were within -11 % / +2 % of the exact ones on a D 10 cylinder fill)
 AREA_SCREEN = 4.0
 
 
 def smallest_face_area(shape) -> float:
-    """The least face_area of the shape's faces (inf without faces). When every face carries a
-    triangulation (a fill's check meshes first), OCCT's triangulated areas pick the few faces
-    worth integrating: on the 5,303 faces of a D 10 cylinder fill 0.1 s instead of 2.8 s."""
+    """The least face_area of the shape's faces (inf without faces). Faces that carry a
+    triangulation (a fill's check meshes first) are screened by OCCT's triangulated areas:
+    only those under AREA_SCREEN times the least exact area found so far are integrated,
+    widened until no new face qualifies (so one badly underestimated face cannot hide the
+    smallest); on the 5,303 faces of a D 10 cylinder fill 0.1 s instead of 2.8 s."""
     fs = list(faces(shape))
     if not fs:
         return float("inf")
-    location = TopLoc_Location()
-    if any(BRep_Tool.Triangulation_s(f, location) is None for f in fs):
-        return min(face_area(f) for f in fs)
-    rough = np.empty(len(fs))
-    for k, f in enumerate(fs):
+    meshed = np.array([has_triangulation(f) for f in fs])
+    exact = {k: face_area(fs[k]) for k in np.flatnonzero(~meshed)}
+    rough = np.full(len(fs), np.inf)
+    for k in np.flatnonzero(meshed):
         props = GProp_GProps()
-        BRepGProp.SurfaceProperties_s(f, props, False, True)  # UseTriangulation
+        BRepGProp.SurfaceProperties_s(fs[k], props, False, True)  # SkipShared off, UseTriangulation
         rough[k] = props.Mass()
-    return min(face_area(fs[k]) for k in np.flatnonzero(rough <= AREA_SCREEN * rough.min()))
+    reference = min(min(exact.values(), default=np.inf), rough.min())
+    while True:
+        new = [k for k in np.flatnonzero(rough <= AREA_SCREEN * reference) if k not in exact]
+        if not new:
+            return float(min(exact.values()))
+        exact.update((k, face_area(fs[k])) for k in new)
+        reference = min(exact.values())
 
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]

@@ -144,6 +144,8 @@ def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, skin: f
     body costs a few classifications); only when none is do the others get counted, and the
     body is said to miss the lattice only when enough of them (MISS_CONFIDENCE) lie inside it
     that a body overlapping the lattice by its volume fraction would have shown one."""
+    if skin and region is None:
+        region = cut_region(body, skin)
     lo, hi = body.bounds()
     points = lo + np.random.default_rng(0).random((n, 3)) * (hi - lo)
     in_lattice = spec.network.inside(spec.surface.field(points - np.asarray(corner), spec.cell_size), spec.level)
@@ -152,7 +154,7 @@ def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, skin: f
         if (inside & in_lattice).any():
             return 0
     else:
-        classifier = BRepClass3d_SolidClassifier(region if skin and region is not None else body.shape)
+        classifier = BRepClass3d_SolidClassifier(region if skin else body.shape)
         if any(_state(classifier, p, 1e-9) == TopAbs_IN for p in points[in_lattice]):
             return 0
         inside = np.array([_state(classifier, p, 1e-9) == TopAbs_IN for p in points[~in_lattice]], bool)

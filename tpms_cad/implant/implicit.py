@@ -189,6 +189,9 @@ def fill_mesh(body: Body, spec, corner: tuple[float, float, float], skin: float,
     if not (d_body < 0).any():
         raise InputError(f"no sample of the grid lies inside {body.name} (thinner than a sample, {h:.3g} mm): "
                          "a higher --resolution", param="resolution")
+    if skin and not (d_body < -skin).any():
+        raise InputError(f"no sample of the grid lies in the inside of {body.name}'s {skin:g} mm skin (thinner "
+                         f"than a sample, {h:.3g} mm): a higher --resolution or a thinner skin", param="resolution")
     if not lattice_inside:  # with a skin, phi < 0 in the skin alone: an implant of skin, no lattice
         what = f"the inside of {body.name}'s {skin:g} mm skin" if skin else body.name
         raise InputError(f"{what} misses the lattice: no sample inside it lies in the lattice's material (it "
