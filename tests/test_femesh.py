@@ -119,6 +119,23 @@ def test_a_mesh_below_the_quality_bar_is_not_written(tmp_path, step_file):
         tet_mesh(step, tmp_path / "x.stl")
 
 
+def test_a_few_poor_tets_are_meshed_again_finer_round_them(tmp_path, step_file):
+    """The gyroid 0.7 cell's first mesh has one tet below SICN 0.25 (0.235 of 8,487): meshed
+    again with size / 3 round it, none is, and the note gives the counts. With the bar at 0.3
+    the 9 below it are more than REFINE_MAX_SHARE of the tets: refused as before."""
+    from tpms_cad.mesh.tets import REFINE_MAX_SHARE
+
+    _, step = _step(step_file, "gyroid", 0.7)
+    m = tet_mesh(step, tmp_path / "g.msh", cell_size=1.0, min_sicn=0.25)
+    assert m.sicn_min >= 0.25 and m.poor_elements == 0
+    refined = [n for n in m.notes if "meshed again finer round them" in n]
+    assert refined and refined[0].endswith("-> 0 poor tets"), m.notes
+    with pytest.raises(ValidationError, match=r"elements with SICN below 0.3") as failed:
+        tet_mesh(step, tmp_path / "h.msh", cell_size=1.0, min_sicn=0.3)
+    poor = int(str(failed.value).split("(")[1].split()[0])
+    assert poor > REFINE_MAX_SHARE * 8487 and not (tmp_path / "h.msh").exists()
+
+
 @pytest.mark.parametrize("args,message", [
     (["-o", "x.stl"], "must end in .msh or .inp or .vtu"),
     (["-o", "x.inp", "--size", "0"], "--size must be a positive length"),

@@ -32,6 +32,15 @@ DEFAULT_SIZE_PER_CELL = 0.1  # element size = 0.1 x cell size unless --size
 MIN_SICN = 0.1  # below this the mesh is not written unless forced (the issue's bar for our files)
 CURVATURE_ELEMENTS = 12  # elements per 2*pi of curvature radius (0: size only)
 GMSH_TET = {1: 4, 2: 11}  # gmsh element type per order: 4-node and 10-node tetrahedra
+# When a few linear tets fall below the bar, the mesh is made again with size / REFINE_FACTOR
+# within REFINE_RADIUS x size of each (gmsh Ball fields, MeshSizeMin unchanged), up to
+# REFINE_ROUNDS times; only when they are at most REFINE_MAX_SHARE of the tets (a faceted
+# file's many flat tets are the file's, not the mesh's). The D 10 x H 5 gyroid cylinder fill:
+# 3 tets below 0.1 (min 0.057), then 1 (0.091), then none (0.101), 360,718 -> 362,837 tets.
+REFINE_ROUNDS = 3
+REFINE_FACTOR = 3.0
+REFINE_RADIUS = 1.5
+REFINE_MAX_SHARE = 1e-3
 
 
 @dataclass
@@ -116,6 +125,59 @@ def _write_vtu(gmsh, path: str, tet_type: int, sicn: np.ndarray, gamma: np.ndarr
     mesh.write(path)
 
 
+def _poor_tet_centres(gmsh, min_sicn: float) -> tuple[np.ndarray, int]:
+    """Centroids of the linear tets below min_sicn, and the number of tets."""
+    _, etags, enodes = gmsh.model.mesh.getElements(3)
+    if not len(etags):
+        return np.zeros((0, 3)), 0
+    sicn = np.asarray(gmsh.model.mesh.getElementQualities(etags[0], "minSICN"))
+    node_tags, coords, _ = gmsh.model.mesh.getNodes()
+    points = np.zeros((int(node_tags.max()) + 1, 3))
+    points[node_tags.astype(np.int64)] = coords.reshape(-1, 3)
+    corners = enodes[0].astype(np.int64).reshape(-1, 4)[sicn < min_sicn]
+    return points[corners].mean(axis=1), len(sicn)
+
+
+def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) -> list[int]:
+    """Mesh again, finer round the few tets below min_sicn (see REFINE_ROUNDS); the counts of
+    poor tets before and after each round, or [] when nothing was refined."""
+    counts: list[int] = []
+    balls: list[int] = []
+    for round_ in range(REFINE_ROUNDS + 1):
+        centres, total = _poor_tet_centres(gmsh, min_sicn)
+        counts.append(len(centres))
+        if not len(centres) or len(centres) > REFINE_MAX_SHARE * total or round_ == REFINE_ROUNDS:
+            break
+        progress.step(f"gmsh: {len(centres)} tets below SICN {min_sicn:g}: meshing again, finer round them")
+        for centre in centres:
+            ball = gmsh.model.mesh.field.add("Ball")
+            for key, value in zip(("XCenter", "YCenter", "ZCenter"), centre):
+                gmsh.model.mesh.field.setNumber(ball, key, float(value))
+            gmsh.model.mesh.field.setNumber(ball, "Radius", REFINE_RADIUS * size)
+            gmsh.model.mesh.field.setNumber(ball, "Thickness", REFINE_RADIUS * size)
+            gmsh.model.mesh.field.setNumber(ball, "VIn", size / REFINE_FACTOR)
+            gmsh.model.mesh.field.setNumber(ball, "VOut", size)
+            balls.append(ball)
+        smallest = gmsh.model.mesh.field.add("Min")
+        gmsh.model.mesh.field.setNumbers(smallest, "FieldsList", balls)
+        gmsh.model.mesh.field.setAsBackgroundMesh(smallest)
+        try:
+            _mesh_again(gmsh)
+        except ValidationError:  # gmsh refused the finer mesh: the first one, as it was, is judged
+            for tag in balls + [smallest]:
+                gmsh.model.mesh.field.remove(tag)
+            _mesh_again(gmsh)
+            return counts[:1] + [-1]
+        balls.append(smallest)  # a Min of Mins is still the least; the next round adds its balls
+    return counts if len(counts) > 1 else []
+
+
+def _mesh_again(gmsh) -> None:
+    gmsh.model.mesh.clear()
+    _gmsh_step("the surfaces", lambda: gmsh.model.mesh.generate(2))
+    _gmsh_step("the volume", lambda: gmsh.model.mesh.generate(3))
+
+
 def _gmsh_step(what: str, step) -> None:
     """One of gmsh's meshing steps; its failure (a bare Exception, e.g. "PLC Error: A segment
     and a facet intersect" where two faces' surface meshes cross) as one line, not a traceback."""
@@ -196,6 +258,14 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         check_memory(tet_memory(solid, size, triangles), what, memory_force)
         progress.step("gmsh: meshing the volume")
         _gmsh_step("the volume", lambda: gmsh.model.mesh.generate(3))
+        refined = _refine_poor_tets(gmsh, size, min_sicn, progress)
+        result_notes = []
+        if refined and refined[-1] < 0:
+            result_notes.append(f"{refined[0]} tets below SICN {min_sicn:g}: gmsh could not mesh finer round "
+                                "them, so the first mesh is kept")
+        elif refined:
+            result_notes.append(f"tets below SICN {min_sicn:g} meshed again finer round them: "
+                                + " -> ".join(map(str, refined)) + " poor tets")
         if order == 2:
             progress.step("gmsh: second-order elements")
             _gmsh_step("second-order elements", lambda: gmsh.model.mesh.setOrder(2))
@@ -235,6 +305,7 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
             poor_elements=int((sicn < min_sicn).sum()), mesh_volume=_tet_volume(points, corners),
             groups=groups, seconds=times,
         )
+        result.notes.extend(result_notes)
         if not (bottom and top):
             result.notes.append("no planar faces normal to z: no 'top' / 'bottom' plate groups")
         if straightened:
