@@ -134,6 +134,20 @@ def test_a_few_poor_tets_are_meshed_again_finer_round_them(tmp_path, step_file):
         tet_mesh(step, tmp_path / "h.msh", cell_size=1.0, min_sicn=0.3)
     poor = int(str(failed.value).split("(")[1].split()[0])
     assert poor > REFINE_MAX_SHARE * 8487 and not (tmp_path / "h.msh").exists()
+    assert "meshed again" not in str(failed.value)  # not tried: too many
+
+
+def test_a_refusal_after_refining_says_it_was_tried(tmp_path, step_file, monkeypatch):
+    """With the refinement made powerless (size / 1 round the poor tet), the one tet below 0.25
+    stays through every round, and the refusal gives the counts."""
+    import tpms_cad.mesh.tets as tets
+
+    monkeypatch.setattr(tets, "REFINE_FACTOR", 1.0)
+    _, step = _step(step_file, "gyroid", 0.7)
+    with pytest.raises(ValidationError, match=r"meshed again finer round them: 1 -> 1 -> 1 -> 1 poor tets\); "
+                                              r"nothing written"):
+        tet_mesh(step, tmp_path / "g.msh", cell_size=1.0, min_sicn=0.25)
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("args,message", [

@@ -314,7 +314,8 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
                                 f"{straightened[1]:.3g}): mid-edge nodes put on the straight edges")
         failed = mesh_failures(result, min_sicn)
         if failed and not force:
-            raise ValidationError(f"the mesh failed its checks ({'; '.join(failed)}); nothing written "
+            tried = f"; {result_notes[0]}" if result_notes else ""
+            raise ValidationError(f"the mesh failed its checks ({'; '.join(failed)}{tried}); nothing written "
                                   "(--force writes it)")
         t2 = time.perf_counter()
         with atomic_path(out) as tmp:
