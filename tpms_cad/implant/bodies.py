@@ -256,6 +256,16 @@ def from_stl(path: str | os.PathLike) -> Body:
     return from_mesh(mesh, f"'{os.path.basename(path)}'")
 
 
+def missed_lattice(body_name: str, skin: float, samples: str) -> InputError:
+    """The refusal of a body (with a skin: the skin's inside) that sits in a pore; samples
+    says how many were looked at ("no sample", "none of 413 sample points"). STEP and STL
+    fills refuse with the same words."""
+    what = f"the inside of {body_name}'s {skin:g} mm skin" if skin else body_name
+    return InputError(f"{what} misses the lattice: {samples} inside it lies in the lattice's material (it sits in "
+                      "a pore): move the lattice (--origin) or use smaller cells" + (" or a thinner skin" if skin else ""),
+                      param="origin")
+
+
 def from_any(body) -> Body:
     """A Body from what a caller has: a Body, a build123d shape, an OCC shape or a STEP path."""
     if isinstance(body, Body):

@@ -32,7 +32,7 @@ from ..errors import InputError, ValidationError
 from ..occtools import faces, shells, solids, triangulation
 from ..progress import Progress
 from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
-from .bodies import Body, as_brep, moved
+from .bodies import Body, as_brep, missed_lattice, moved
 from .edge_ends import PinnedEnds, pin_edge_ends
 from .placement import Placement, ranked_placements
 from .cut import FUZZY_SHARE, common, cut
@@ -126,10 +126,7 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
         estimate = per_cell * math.prod(cells)
     inside = points_inside_missing_lattice(body, spec, corner, skin, region)
     if inside:
-        what = f"the inside of {body.name}'s {skin:g} mm skin" if skin else body.name
-        raise InputError(f"{what} misses the lattice: none of {inside} sample points inside it lies in the "
-                         "lattice's material (it sits in a pore): move the lattice (--origin) or use smaller cells"
-                         + (" or a thinner skin" if skin else ""), param="origin")
+        raise missed_lattice(body.name, skin, f"none of {inside} sample points")
     return FillPlan(body, spec, corner, skin, estimate, origin is not None, region, tuple(ranked), skeleton)
 
 

@@ -23,7 +23,7 @@ from skimage.measure import marching_cubes
 from ..errors import InputError
 from ..field.numerics import project_onto_levels
 from ..progress import Progress
-from .bodies import Body
+from .bodies import Body, missed_lattice
 
 MAX_SAMPLES = 150_000_000  # grid points; ~10 GB of work arrays
 
@@ -193,10 +193,7 @@ def fill_mesh(body: Body, spec, corner: tuple[float, float, float], skin: float,
         raise InputError(f"no sample of the grid lies in the inside of {body.name}'s {skin:g} mm skin (thinner "
                          f"than a sample, {h:.3g} mm): a higher --resolution or a thinner skin", param="resolution")
     if not lattice_inside:  # with a skin, phi < 0 in the skin alone: an implant of skin, no lattice
-        what = f"the inside of {body.name}'s {skin:g} mm skin" if skin else body.name
-        raise InputError(f"{what} misses the lattice: no sample inside it lies in the lattice's material (it "
-                         "sits in a pore): move the lattice (--origin) or use smaller cells"
-                         + (" or a thinner skin" if skin else ""), param="origin")
+        raise missed_lattice(body.name, skin, "no sample")
     progress.step("marching cubes")
     verts, tris, _, _ = marching_cubes(phi, level=0.0, spacing=(h, h, h), gradient_direction="ascent")
     del phi

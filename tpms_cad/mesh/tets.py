@@ -131,11 +131,16 @@ def _poor_tet_centres(gmsh, min_sicn: float) -> tuple[np.ndarray, int]:
     if not len(etags):
         return np.zeros((0, 3)), 0
     sicn = np.asarray(gmsh.model.mesh.getElementQualities(etags[0], "minSICN"))
+    corners = enodes[0].astype(np.int64).reshape(-1, 4)[sicn < min_sicn]
+    return _node_points(gmsh)[1][corners].mean(axis=1), len(sicn)
+
+
+def _node_points(gmsh) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's node tags, and their coordinates in an array indexed by tag."""
     node_tags, coords, _ = gmsh.model.mesh.getNodes()
     points = np.zeros((int(node_tags.max()) + 1, 3))
     points[node_tags.astype(np.int64)] = coords.reshape(-1, 3)
-    corners = enodes[0].astype(np.int64).reshape(-1, 4)[sicn < min_sicn]
-    return points[corners].mean(axis=1), len(sicn)
+    return node_tags, points
 
 
 def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) -> list[int]:
@@ -289,9 +294,7 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
             tags = etags[0]
             sicn = np.asarray(gmsh.model.mesh.getElementQualities(tags, "minSICN"))
         gamma = np.asarray(gmsh.model.mesh.getElementQualities(tags, "gamma"))
-        node_tags, coords, _ = gmsh.model.mesh.getNodes()
-        points = np.zeros((int(node_tags.max()) + 1, 3))
-        points[node_tags.astype(np.int64)] = coords.reshape(-1, 3)
+        node_tags, points = _node_points(gmsh)
         per = 4 if order == 1 else 10
         corners = enodes[0].astype(np.int64).reshape(-1, per)[:, :4]
         groups = {}
