@@ -5,7 +5,8 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     # pyproject runs two test processes on the 2 cores: each keeps to one core (no forked fit
     # workers, one BLAS thread) instead of four processes fighting over two. Measured on the
     # 2-core machine: 900 s in one process, 634 s on two, 578 s on two kept to one core each.
-    for name in ("TPMS_CAD_WORKERS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    # Commands run as their own process (helpers.run_process) get the user's environment back.
+    for name in ("TPMS_CAD_WORKERS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # helpers.ONE_CORE_SETTINGS
         os.environ.setdefault(name, "1")
 
 import pytest  # noqa: E402

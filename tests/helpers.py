@@ -18,6 +18,14 @@ from functools import lru_cache
 from tpms_cad import build_brep, make_spec
 
 EXE = [sys.executable, "-m", "tpms_cad.cli"]
+# what tests/conftest.py sets in a test process to keep it to one core; a command run as its
+# own process gets the environment a user's shell would give it (the fit pool on every core)
+ONE_CORE_SETTINGS = ("TPMS_CAD_WORKERS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def user_environment() -> dict[str, str]:
+    """os.environ without the test process's one-core settings."""
+    return {k: v for k, v in os.environ.items() if k not in ONE_CORE_SETTINGS}
 
 
 def run_cli(*args, cwd=None) -> subprocess.CompletedProcess:
@@ -41,7 +49,8 @@ def run_cli(*args, cwd=None) -> subprocess.CompletedProcess:
 
 def run_process(*args, cwd=None, timeout=900) -> subprocess.CompletedProcess:
     """`python -m tpms_cad.cli *args` as its own process."""
-    return subprocess.run([*EXE, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    return subprocess.run([*EXE, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout,
+                          env=user_environment())
 
 
 @lru_cache(maxsize=None)

@@ -23,9 +23,9 @@ from tpms_cad.spec import make_spec
 from tpms_cad.field.surfaces import custom_surface
 
 from bounded import within
+from helpers import EXE, user_environment
 
 SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "gyroid_p70_cell.step"
-EXE = [sys.executable, "-m", "tpms_cad.cli"]
 
 
 def one_line(capsys, rc_expected, argv, seconds=5.0):
@@ -237,7 +237,7 @@ def test_the_memory_estimate_is_within_2x_of_the_measured_peak(argv, model, spec
     probe = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, capture_output=True); "
              "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024)")
     r = subprocess.run([sys.executable, "-c", probe, *EXE, *[a.format(tmp_path) for a in argv], "-q"],
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True, timeout=600, env=user_environment())
     assert r.returncode == 0, r.stderr
     peak = float(r.stdout.strip())
     assert 0.5 < estimate / peak < 2.0, (estimate, peak)

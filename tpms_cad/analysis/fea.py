@@ -173,7 +173,7 @@ def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixR
     _, nodes = node_table(deck.read_text())
     from ..brep.pool import usable_cores
 
-    env = {**os.environ, "OMP_NUM_THREADS": str(usable_cores())}
+    env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS") or str(usable_cores())}
     t0 = time.perf_counter()
     run = subprocess.run([ccx, "-i", deck.stem], cwd=deck.parent, capture_output=True, text=True, env=env)
     dat = deck.with_suffix(".dat")

@@ -32,11 +32,13 @@ DEFAULT_SIZE_PER_CELL = 0.1  # element size = 0.1 x cell size unless --size
 MIN_SICN = 0.1  # below this the mesh is not written unless forced (the bar for our files)
 CURVATURE_ELEMENTS = 12  # elements per 2*pi of curvature radius (0: size only)
 GMSH_TET = {1: 4, 2: 11}  # gmsh element type per order: 4-node and 10-node tetrahedra
-# When a few linear tets fall below the bar, the mesh is made again with size / REFINE_FACTOR
-# within REFINE_RADIUS x size of each (gmsh Ball fields, MeshSizeMin unchanged), up to
-# REFINE_ROUNDS times; only when they are at most REFINE_MAX_SHARE of the tets (a faceted
-# file's many flat tets are the file's, not the mesh's). The D 10 x H 5 gyroid cylinder fill:
-# 3 tets below 0.1 (min 0.057), then 1 (0.091), then none (0.101), 360,718 -> 362,837 tets.
+# When a few linear tets fall below the bar, the mesh is made again finer round each (gmsh Ball
+# fields, MeshSizeMin unchanged), up to REFINE_ROUNDS times; only when they are at most
+# REFINE_MAX_SHARE of the tets (a faceted file's many flat tets are the file's, not the mesh's).
+# Round k (from 0) meshes size / REFINE_FACTOR^(k+1) within REFINE_RADIUS x size of each poor
+# tet: one that survives a round gets a finer ball, not the same size again. Measured with
+# tpms-cad mesh on the benchmark's fills: see docs/fill.md (the diamond tube with skin: 130
+# poor tets, then 25, then none; balls of size / 3 in every round left 24 after three).
 REFINE_ROUNDS = 3
 REFINE_FACTOR = 3.0
 REFINE_RADIUS = 1.5
@@ -160,7 +162,7 @@ def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) ->
                 gmsh.model.mesh.field.setNumber(ball, key, float(value))
             gmsh.model.mesh.field.setNumber(ball, "Radius", REFINE_RADIUS * size)
             gmsh.model.mesh.field.setNumber(ball, "Thickness", REFINE_RADIUS * size)
-            gmsh.model.mesh.field.setNumber(ball, "VIn", size / REFINE_FACTOR)
+            gmsh.model.mesh.field.setNumber(ball, "VIn", size / REFINE_FACTOR ** (round_ + 1))
             gmsh.model.mesh.field.setNumber(ball, "VOut", size)
             balls.append(ball)
         smallest = gmsh.model.mesh.field.add("Min")
