@@ -9,11 +9,13 @@ at porosity 0.5-0.9 and tet-meshes it (docs/meshing.md).
 
 import json
 
+import numpy as np
 import pytest
 from build123d import import_step
 
 from tpms_cad import build_brep, export_step, make_spec
 from tpms_cad.api import DEVIATION_SHARE, FIT_FRACTION_ERROR
+from tpms_cad.errors import ValidationError
 from tpms_cad.io.step import read_step_parameters
 from tpms_cad.analysis.verify import check_brep, volume
 
@@ -222,6 +224,41 @@ def test_chart_fits_fork_only_when_it_pays(monkeypatch):
     assert worker_count(MIN_ITEMS_PER_WORKER - 1) == 1
     monkeypatch.setenv("TPMS_CAD_WORKERS", "1")
     assert worker_count(1000) == 1
+
+
+def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch):
+    """pool.Beside: the skeleton is built in a forked child while a command imports OCP. Its
+    answer, its errors and every way it can fail to answer (an answer that does not pickle, a
+    child killed) must end as if the task had run here."""
+    import os
+    import signal
+
+    from tpms_cad.brep.pool import Beside
+
+    here = os.getpid()
+    monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
+    assert Beside(os.getpid).result() != here  # it ran in another process
+    assert Beside(lambda: np.arange(5.0)).result().tolist() == [0, 1, 2, 3, 4]
+
+    def fails():
+        raise ValidationError("box (2, 2, 2): two loops bound one surface piece")
+
+    with pytest.raises(ValidationError, match="two loops bound"):
+        Beside(fails).result()
+
+    def unpicklable():
+        return lambda: os.getpid()
+
+    assert Beside(unpicklable).result()() == here  # made again here
+
+    def dies_in_the_child():
+        if os.getpid() != here:
+            os.kill(os.getpid(), signal.SIGKILL)
+        return "done here"
+
+    assert Beside(dies_in_the_child).result() == "done here"
+    monkeypatch.setenv("TPMS_CAD_WORKERS", "1")
+    assert Beside(os.getpid).result() == here  # one worker: no child
 
 
 def test_gyroid_fragments_are_dropped_and_reported_or_kept():

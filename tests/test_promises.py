@@ -15,7 +15,7 @@ import trimesh
 
 from tpms_cad import api, make_spec
 
-from helpers import EXE, built, occ_read_step, occ_volume, run_cli
+from helpers import EXE, built, occ_read_step, occ_volume, run_cli, run_process
 
 
 @pytest.mark.parametrize("command,cells", [("unitcell", []), ("lattice", ["--cells", "2", "1", "1"])])
@@ -142,8 +142,10 @@ def test_other_types_and_equations_make_closed_stl(args, resolution, tmp_path):
 
 def test_an_equation_builds_the_same_brep_as_its_builtin(tmp_path):
     """--equation P goes through the parser and sympy. It is cut at k/8 planes (the built-in P
-    at quarters: 36 faces), so it has other faces but the same body within the budget."""
-    r = run_cli("unitcell", "--equation", "cos(X) + cos(Y) + cos(Z)", "--porosity", "0.7", "-o", tmp_path / "e.step",
+    at quarters: 36 faces), so it has other faces but the same body within the budget. As its
+    own process, the command builds the skeleton in a forked child (pool.Beside), whose spec of
+    a generated function does not pickle: the child must send the skeleton without it."""
+    r = run_process("unitcell", "--equation", "cos(X) + cos(Y) + cos(Z)", "--porosity", "0.7", "-o", tmp_path / "e.step",
                 "--json")
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)

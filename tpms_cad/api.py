@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -180,20 +181,41 @@ def build_covering_lattice(spec: LatticeSpec, progress: Progress | None = None,
     return (asm.solids[0] if len(asm.solids) == 1 else as_compound(asm.solids)), cell
 
 
+def _detached(sk: CellSkeleton) -> CellSkeleton:
+    """The skeleton without its spec, to be sent from a forked child: a spec of the user's own
+    equation holds a generated function that does not pickle (the parent puts its own back)."""
+    sk.spec = None  # type: ignore[assignment]
+    return sk
+
+
 def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress,
                 skeleton: CellSkeleton | None = None) -> tuple[BrepResult, CellSkeleton, TemplateFit]:
-    from .analysis.verify import check_brep, volume
-    from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
     from .brep.cells import build_skeleton
-    from .brep.plates import add_plates
+    from .brep.pool import Beside
 
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
+    sk, pending = None, None
     if skeleton is not None and boxes is None and replace(skeleton.spec, cells=spec.cells) == spec:
         sk = replace(skeleton, spec=spec)  # the cell is the same: only assemble reads the counts
-    else:
-        sk = build_skeleton(spec, m=boxes)
+    elif "OCP" not in sys.modules:
+        # a command's first build: the skeleton (numpy only) is built on another core while
+        # this process imports OCP, about a second of dynamic linking
+        pending = Beside(lambda: _detached(build_skeleton(spec, m=boxes)))
+    try:
+        from .analysis.verify import check_brep, volume
+        from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
+        from .brep.plates import add_plates
+
+        if pending is not None:
+            sk = pending.result()
+            sk.spec = spec
+        elif sk is None:
+            sk = build_skeleton(spec, m=boxes)
+    finally:
+        if pending is not None:
+            pending.cancel()
     times["skeleton"] = time.perf_counter() - t0
     share = 1.0
     for attempt in range(1, 4):

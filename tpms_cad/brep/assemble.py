@@ -71,10 +71,12 @@ class TemplateFit:
 
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
                  progress: Progress | None = None) -> TemplateFit:
-    """Curves, chart surfaces and the pcurves of the curves on the charts (charts on every
-    core: see pool.py)."""
+    """Curves, chart surfaces and the pcurves of the curves on the charts (the curves, then the
+    charts, on every core: see pool.py)."""
     progress = progress or Progress.quiet()
-    curves = {key: fit_level_curve(sk, curve, curve_target)[0] for key, curve in sk.curves.items()}
+    keys = list(sk.curves)
+    curves = dict(zip(keys, ordered_map(lambda i: fit_level_curve(sk, sk.curves[keys[i]], curve_target)[0],
+                                        len(keys))))
     L = sk.spec.cell_size
 
     def fit_one(index: int) -> tuple[ChartSurface, list[tuple[SplineCurve, float]]]:

@@ -6,7 +6,10 @@ Forked workers inherit the skeleton as it is in memory, so only chart indices go
 fitted coefficients come back. Results are returned in item order and do not depend on how
 the items were split, so the geometry is the same with 1 or N workers.
 
-TPMS_CAD_WORKERS=1 turns it off (study workers set it: their cases already fill the cores).
+`Beside` runs one task in a forked child while this process does something else (the
+command's import of OCP, a second of dynamic linking, beside the skeleton's numpy work).
+
+TPMS_CAD_WORKERS=1 turns both off (study workers set it: their cases already fill the cores).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import multiprocessing
 import os
 import signal
 from contextlib import contextmanager
-from typing import Callable, Iterator, TypeVar
+from typing import Callable, Generic, Iterator, TypeVar
 
 R = TypeVar("R")
 
@@ -82,3 +85,53 @@ def ordered_map(task: Callable[[int], R], count: int) -> Iterator[R]:
     finally:
         _task = None
 
+
+
+class Beside(Generic[R]):
+    """task() started in a forked child; result() waits for it and returns it (or raises what
+    it raised). With one worker, or where fork is unavailable, result() runs task() itself; so
+    it does if the child dies without an answer (killed, out of memory). The result comes back
+    pickled, so it must pickle. cancel() stops a child whose result is no longer wanted."""
+
+    def __init__(self, task: Callable[[], R]) -> None:
+        self._task = task
+        self._process = self._conn = None
+        if worker_count(2 * MIN_ITEMS_PER_WORKER) > 1:  # two cores or more, fork, not a daemon
+            context = multiprocessing.get_context("fork")
+            self._conn, child_end = context.Pipe(duplex=False)
+            self._process = context.Process(target=self._serve, args=(child_end,), daemon=True)
+            self._process.start()
+            child_end.close()
+
+    def _serve(self, conn) -> None:
+        _worker_signals()
+        try:
+            answer = ("value", self._task())
+        except BaseException as exc:  # handed to the parent as it is
+            answer = ("error", exc)
+        try:
+            conn.send(answer)
+        except Exception:  # an answer that does not pickle: the parent does the work itself
+            pass
+        conn.close()
+
+    def result(self) -> R:
+        if self._process is None:
+            return self._task()
+        try:
+            kind, value = self._conn.recv()
+        except EOFError:  # the child died without an answer: do the work here
+            kind, value = "value", self._task()
+        finally:
+            self.cancel()
+        if kind == "error":
+            raise value
+        return value
+
+    def cancel(self) -> None:
+        if self._process is not None:
+            if self._process.is_alive():
+                self._process.terminate()
+            self._process.join()
+            self._conn.close()
+            self._process = None
