@@ -149,7 +149,8 @@ def main() -> None:
     ap.add_argument("--cells", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--no-large", action="store_true", help="skip the 6x6x6 gyroid and I-WP")
     ap.add_argument("--no-tolerances", action="store_true", help="skip the tolerance table (G, D cells)")
-    ap.add_argument("--no-fills", action="store_true", help="skip the implant-shaped fills")
+    ap.add_argument("--no-fills", action="store_true",
+                    help="skip the implant-shaped fills (the file's fill table and its note are kept)")
     ap.add_argument("--only-fills", action="store_true",
                     help="only the fills: their table replaces the file's fill table, the rest is kept")
     ap.add_argument("--jobs", type=int, default=1, help="cases at a time (1: times are not shared with another case)")
@@ -192,6 +193,12 @@ def main() -> None:
         kept = Path(args.out).read_text().split(FILL_HEADING)[0].rstrip("\n").splitlines()
         lines = kept + ["", f"Fills remade by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on "
                         f"{datetime.now(timezone.utc):%Y-%m-%d}, {wall / 60:.0f} min."]
+    if args.no_fills and Path(args.out).exists():  # keep the file's fill table and the note above it
+        old = Path(args.out).read_text()
+        start = old.find("\nFills remade by")
+        start = old.find(FILL_HEADING) if start < 0 else start + 1
+        if start >= 0:
+            lines += [""] + old[start:].rstrip("\n").splitlines()
     if fill_rows:
         lines += ["", FILL_HEADING, "",
                   "Each row is `tpms-cad fill ... -o case.step` timed as above (the lattice build, the OCCT "

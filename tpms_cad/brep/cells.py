@@ -211,6 +211,11 @@ def curve_sample_spacing(spec: LatticeSpec) -> float:
     return 0.008 * L * min(1.0, (spec.tolerance / (1e-3 * L)) ** 0.25)
 
 
+def _same_point(a: np.ndarray, b: np.ndarray) -> bool:
+    """np.allclose for two (row, col) points, without its 70 us per call (a cell has thousands)."""
+    return all(abs(x - y) <= 1e-8 + 1e-5 * abs(y) for x, y in zip(a.tolist(), b.tolist()))
+
+
 def trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
     spacing = curve_sample_spacing(sk.spec)
     found = []  # (face, level index, start, end, contour points)
@@ -218,7 +223,7 @@ def trace_curves(sk: CellSkeleton, samples: np.ndarray) -> None:
         arr = _face_samples(sk, samples, face)
         for li, s in enumerate(sk.levels):
             for contour in find_contours(arr, s):
-                if np.allclose(contour[0], contour[-1]) and len(contour) > 2:
+                if len(contour) > 2 and _same_point(contour[0], contour[-1]):
                     raise ValidationError(
                         f"a closed level curve lies inside box face {face}; " + MORE_BOXES)
                 start = _endpoint_ref(sk, li, face, contour[0])

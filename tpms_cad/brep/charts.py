@@ -37,10 +37,10 @@ def _box_uses(sk: CellSkeleton, box, level: int) -> list[tuple[Use, VertexRef, V
     return uses
 
 
-def find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
-    m, L, delta = sk.m, sk.spec.cell_size, sk.delta
-    pending = []  # (box, level, loop, vertices, normals) of each chart, axes found in one batch
-    for box in np.ndindex(m, m, m):
+def _box_meshes(sk: CellSkeleton, samples: np.ndarray, boxes) -> list[tuple]:
+    """(box, level, loops, vertices, faces) of every box and level the surface crosses."""
+    meshes = []
+    for box in boxes:
         ii = [sk.span(box[a]) for a in range(3)]
         block = samples[np.ix_(*ii)]
         origin = np.array([sk.node(k) for k in box])
@@ -51,9 +51,19 @@ def find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
                 if loops:
                     raise ValidationError(f"box {box}: curves but no surface")
                 continue
-            verts, faces, normals, _ = marching_cubes(block, s, spacing=(delta,) * 3)
-            verts += origin
-            comp = _components(len(verts), faces)
+            verts, faces, _, _ = marching_cubes(block, s, spacing=(sk.delta,) * 3)
+            meshes.append((box, li, loops, verts + origin, faces))
+    return meshes
+
+
+def find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
+    """One chart per boundary loop in each box, refused unless every piece is a disk. The
+    boxes go slab by slab (x), so a plane set that fails does so after a slab's work."""
+    m, L = sk.m, sk.spec.cell_size
+    pending = []  # (box, level, loop, vertices, normals) of each chart, axes found in one batch
+    for slab in range(m):
+        meshes = _box_meshes(sk, samples, [(slab, j, k) for j in range(m) for k in range(m)])
+        for (box, li, loops, verts, faces), comp in zip(meshes, _components(meshes)):
             count = comp.max() + 1
             if count != len(loops):
                 raise ValidationError(
@@ -101,14 +111,23 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
     return w
 
 
-def _components(count: int, faces: np.ndarray) -> np.ndarray:
+def _components(meshes: list[tuple]) -> list[np.ndarray]:
+    """Connected-component labels (0, 1, ...) of each mesh's vertices: one graph of all the
+    meshes side by side, so scipy is called once per slab, not once per box and level (659
+    calls took 0.6 s on the I-WP cell)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
+    if not meshes:
+        return []
+    sizes = np.array([len(mesh[3]) for mesh in meshes])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    faces = np.concatenate([mesh[4] + start for mesh, start in zip(meshes, starts)])
     i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
     j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
-    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(count, count))
-    return connected_components(graph, directed=False)[1]
+    total = int(sizes.sum())
+    labels = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(total, total)), directed=False)[1]
+    return [np.unique(part, return_inverse=True)[1].reshape(-1) for part in np.split(labels, starts[1:])]
 
 
 # --- caps on the outer faces ------------------------------------------------------------------

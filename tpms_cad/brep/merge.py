@@ -48,9 +48,24 @@ def _joined(sk: CellSkeleton, a: list[Use], b: list[Use], key: tuple) -> list[Us
     return a + b
 
 
+def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]], normals: list[np.ndarray],
+                known: dict) -> tuple[list[np.ndarray], list[float]]:
+    """Axis and cone of each pair's union. A pair that neither side of was merged in the last
+    round is the same as before: its answer is kept (keyed by the two charts, held alive
+    there, so a new chart cannot take a freed one's id). Most of the later rounds' pairs are."""
+    todo = [k for k, (i, j) in enumerate(pairs) if (id(charts[i]), id(charts[j])) not in known]
+    for k, axis in zip(todo, cone_axes([normals[k] for k in todo], sample=128)):
+        i, j = pairs[k]
+        cone = float(np.degrees(np.arccos(np.clip(normals[k] @ axis, -1, 1))).max())
+        known[(id(charts[i]), id(charts[j]))] = (charts[i], charts[j], axis, cone)
+    answers = [known[(id(charts[i]), id(charts[j]))] for i, j in pairs]
+    return [a[2] for a in answers], [a[3] for a in answers]
+
+
 def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
     """Merge charts in place (sk.charts), and drop the curves that no face bounds any more."""
     charts = list(sk.charts)
+    known: dict[tuple[int, int], tuple[Chart, Chart, np.ndarray, float]] = {}  # pair's axis and cone
     while True:
         owners: dict[tuple, list[int]] = {}
         for i, chart in enumerate(charts):
@@ -65,8 +80,7 @@ def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
         if not candidates:
             break
         normals = [np.concatenate([charts[i].mesh_normals, charts[j].mesh_normals]) for (i, j), _ in candidates]
-        axes = cone_axes(normals, sample=128)
-        cones = [float(np.degrees(np.arccos(np.clip(n @ w, -1, 1))).max()) for n, w in zip(normals, axes)]
+        axes, cones = _pair_cones(charts, [pair for pair, _ in candidates], normals, known)
         merged: dict[int, Chart] = {}
         absorbed: set[int] = set()
         for k in sorted(range(len(candidates)), key=lambda k: (cones[k], k)):

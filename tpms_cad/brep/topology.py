@@ -14,6 +14,7 @@ surface crosses them well (the diamond's at 1/8 + k/4).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -173,6 +174,7 @@ def _norm_edge(axis: int, p: int, nodes: dict[int, int], m: int) -> tuple[EdgeKe
     return tuple(key), tuple(off)  # type: ignore[return-value]
 
 
+@lru_cache(maxsize=None)  # asked for each end of every contour; callers only read the dict
 def face_boundary_edges(face: FaceKey, m: int) -> dict[str, tuple[EdgeKey, Offset]]:
     """The four edges of a template face: 'b0','b1' run along c at b-node pb / pb+1; 'c0','c1' along b."""
     axis, q, pb, pc = face
