@@ -226,6 +226,33 @@ def test_chart_fits_fork_only_when_it_pays(monkeypatch):
     assert worker_count(1000) == 1
 
 
+def test_one_blas_thread_covers_the_blas_that_scipy_linalg_loads():
+    """threadpoolctl limits only the libraries already loaded, and scipy.linalg brings its own
+    OpenBLAS: a command that loaded it inside the limit ran its Cholesky solves on every core in
+    each fit worker (the diamond cell at 1e-5 L: 5-24 s instead of 5). A fresh process, with the
+    user's environment (not the test workers' one-thread settings)."""
+    import subprocess
+    import sys
+
+    from helpers import user_environment
+
+    code = """
+import sys
+from tpms_cad.brep.pool import one_blas_thread
+assert "scipy.linalg" not in sys.modules
+with one_blas_thread():
+    import scipy.linalg
+    from threadpoolctl import threadpool_info
+    blas = [x for x in threadpool_info() if x["user_api"] == "blas"]
+    print(len(blas), sorted({x["num_threads"] for x in blas}))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env=user_environment())
+    assert out.returncode == 0, out.stderr
+    count, threads = out.stdout.split(" ", 1)
+    assert int(count) >= 1 and threads.strip() == "[1]"
+
+
 def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch):
     """pool.Beside: the skeleton is built in a forked child while a command imports OCP. Its
     answer, its errors and every way it can fail to answer (an answer that does not pickle, a

@@ -49,7 +49,12 @@ def one_blas_thread() -> Iterator[None]:
 
     A cell's fits are thousands of least-squares solves on matrices of a few dozen rows;
     OpenBLAS waking its threads for each costs more than it computes. Measured on 2 cores,
-    the I-WP cell's fits: 2.4 s -> 1.8 s in one process, 3.0 s -> 1.3 s on two workers."""
+    the I-WP cell's fits: 2.4 s -> 1.8 s in one process, 3.0 s -> 1.3 s on two workers.
+    threadpoolctl limits only the libraries loaded when it starts, and scipy.linalg brings an
+    OpenBLAS of its own: loaded later (a command's first build), the Cholesky solves ran on
+    two threads per worker, and the diamond cell at tolerance 1e-5 L fitted in 5-10 s on two
+    workers against 3.8 s in one process."""
+    import scipy.linalg  # noqa: F401  scipy's own OpenBLAS, loaded now so that the limit covers it
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
