@@ -14,6 +14,7 @@ TPMS_CAD_WORKERS=1 turns both off (study workers set it: their cases already fil
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import os
 import signal
@@ -54,8 +55,9 @@ def one_blas_thread() -> Iterator[None]:
     OpenBLAS of its own: loaded later (a command's first build), the Cholesky solves ran on
     two threads per worker, and the diamond cell at tolerance 1e-5 L fitted in 5-10 s on two
     workers against 3.8 s in one process."""
-    import scipy.linalg  # noqa: F401  scipy's own OpenBLAS, loaded now so that the limit covers it
     from threadpoolctl import threadpool_limits
+
+    importlib.import_module("scipy.linalg")  # scipy's own OpenBLAS, loaded now so that the limit covers it
 
     with threadpool_limits(limits=1, user_api="blas"):
         yield
