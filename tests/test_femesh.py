@@ -150,6 +150,39 @@ def test_a_refusal_after_refining_says_it_was_tried(tmp_path, step_file, monkeyp
     assert list(tmp_path.iterdir()) == []
 
 
+def _refusing_gmsh(monkeypatch, refused_call: int) -> None:
+    """gmsh refuses the refused_call-th mesh again (1: the first round's finer mesh)."""
+    import tpms_cad.mesh.tets as tets
+
+    real, calls = tets._mesh_again, []
+
+    def mesh_again(gmsh):
+        calls.append(1)
+        if len(calls) == refused_call:
+            raise ValidationError("gmsh could not mesh the volume (PLC Error: a segment and a facet intersect)")
+        real(gmsh)
+
+    monkeypatch.setattr(tets, "_mesh_again", mesh_again)
+
+
+def test_a_refused_finer_mesh_keeps_the_last_mesh_gmsh_made(tmp_path, step_file, monkeypatch):
+    """The gyroid 0.7 cell at bar 0.33 (more poor tets allowed than by default) refines
+    13 -> 2 -> 0. If gmsh refuses the second round's mesh, the first round's (2 poor tets) is
+    made again and judged, not the first mesh (13); if it refuses the first round's, the first."""
+    import tpms_cad.mesh.tets as tets
+
+    monkeypatch.setattr(tets, "REFINE_MAX_SHARE", 0.01)
+    _, step = _step(step_file, "gyroid", 0.7)
+    _refusing_gmsh(monkeypatch, refused_call=2)
+    m = tet_mesh(step, tmp_path / "a.msh", cell_size=1.0, min_sicn=0.33, force=True)
+    assert m.poor_elements == 2, m.notes
+    assert any(n.endswith("13 -> 2 poor tets; gmsh could not mesh finer again, so the mesh with 2 is kept")
+               for n in m.notes), m.notes
+    _refusing_gmsh(monkeypatch, refused_call=1)
+    m = tet_mesh(step, tmp_path / "b.msh", cell_size=1.0, min_sicn=0.33, force=True)
+    assert m.poor_elements == 13 and any("so the first mesh is kept" in n for n in m.notes), m.notes
+
+
 @pytest.mark.parametrize("args,message", [
     (["-o", "x.stl"], "must end in .msh or .inp or .vtu"),
     (["-o", "x.inp", "--size", "0"], "--size must be a positive length"),

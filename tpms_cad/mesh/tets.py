@@ -147,15 +147,17 @@ def _node_points(gmsh) -> tuple[np.ndarray, np.ndarray]:
 
 def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) -> list[int]:
     """Mesh again, finer round the few tets below min_sicn (see REFINE_ROUNDS); the counts of
-    poor tets before and after each round, or [] when nothing was refined."""
+    poor tets before and after each round, or [] when nothing was refined. If gmsh refuses a
+    round's finer mesh, the last mesh it made is made again and kept (the counts end in -1)."""
     counts: list[int] = []
-    balls: list[int] = []
+    fields: list[int] = []  # the balls of the rounds gmsh meshed, and each round's Min of them
     for round_ in range(REFINE_ROUNDS + 1):
         centres, total = _poor_tet_centres(gmsh, min_sicn)
         counts.append(len(centres))
         if not len(centres) or len(centres) > REFINE_MAX_SHARE * total or round_ == REFINE_ROUNDS:
             break
         progress.step(f"gmsh: {len(centres)} tets below SICN {min_sicn:g}: meshing again, finer round them")
+        balls = []
         for centre in centres:
             ball = gmsh.model.mesh.field.add("Ball")
             for key, value in zip(("XCenter", "YCenter", "ZCenter"), centre):
@@ -165,17 +167,19 @@ def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) ->
             gmsh.model.mesh.field.setNumber(ball, "VIn", size / REFINE_FACTOR ** (round_ + 1))
             gmsh.model.mesh.field.setNumber(ball, "VOut", size)
             balls.append(ball)
-        smallest = gmsh.model.mesh.field.add("Min")
-        gmsh.model.mesh.field.setNumbers(smallest, "FieldsList", balls)
+        smallest = gmsh.model.mesh.field.add("Min")  # a Min of the last round's Min is still the least
+        gmsh.model.mesh.field.setNumbers(smallest, "FieldsList", fields + balls)
         gmsh.model.mesh.field.setAsBackgroundMesh(smallest)
         try:
             _mesh_again(gmsh)
-        except ValidationError:  # gmsh refused the finer mesh: the first one, as it was, is judged
+        except ValidationError:  # gmsh refused the finer mesh: the last one it made is judged
+            if fields:
+                gmsh.model.mesh.field.setAsBackgroundMesh(fields[-1])
             for tag in balls + [smallest]:
                 gmsh.model.mesh.field.remove(tag)
             _mesh_again(gmsh)
-            return counts[:1] + [-1]
-        balls.append(smallest)  # a Min of Mins is still the least; the next round adds its balls
+            return counts + [-1]
+        fields += balls + [smallest]
     return counts if len(counts) > 1 else []
 
 
@@ -267,9 +271,13 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         _gmsh_step("the volume", lambda: gmsh.model.mesh.generate(3))
         refined = _refine_poor_tets(gmsh, size, min_sicn, progress)
         result_notes = []
-        if refined and refined[-1] < 0:
+        if refined and refined[-1] < 0 and len(refined) == 2:
             result_notes.append(f"{refined[0]} tets below SICN {min_sicn:g}: gmsh could not mesh finer round "
                                 "them, so the first mesh is kept")
+        elif refined and refined[-1] < 0:
+            result_notes.append(f"tets below SICN {min_sicn:g} meshed again finer round them: "
+                                + " -> ".join(map(str, refined[:-1])) + " poor tets; gmsh could not mesh finer "
+                                f"again, so the mesh with {refined[-2]} is kept")
         elif refined:
             result_notes.append(f"tets below SICN {min_sicn:g} meshed again finer round them: "
                                 + " -> ".join(map(str, refined)) + " poor tets")
