@@ -149,10 +149,11 @@ def main() -> None:
     ap.add_argument("--cells", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--no-large", action="store_true", help="skip the 6x6x6 gyroid and I-WP")
     ap.add_argument("--no-tolerances", action="store_true", help="skip the tolerance table (G, D cells)")
-    ap.add_argument("--no-fills", action="store_true",
-                    help="skip the implant-shaped fills (the file's fill table and its note are kept)")
-    ap.add_argument("--only-fills", action="store_true",
-                    help="only the fills: their table replaces the file's fill table, the rest is kept")
+    fills_arg = ap.add_mutually_exclusive_group()
+    fills_arg.add_argument("--no-fills", action="store_true",
+                           help="skip the implant-shaped fills (the file's fill table and its note are kept)")
+    fills_arg.add_argument("--only-fills", action="store_true",
+                           help="only the fills: their table and note replace the file's, the rest is kept")
     ap.add_argument("--jobs", type=int, default=1, help="cases at a time (1: times are not shared with another case)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"))
     args = ap.parse_args()
@@ -190,7 +191,8 @@ def main() -> None:
         lines += ["", "## Size and time against tolerance (unit cells)", ""]
         lines += _table(rows[len(main_cases):], True)
     if args.only_fills and Path(args.out).exists():  # keep the file's other tables, replace the fills'
-        kept = Path(args.out).read_text().split(FILL_HEADING)[0].rstrip("\n").splitlines()
+        kept = Path(args.out).read_text().split(FILL_HEADING)[0].split("\nFills remade by")[0]
+        kept = kept.rstrip("\n").splitlines()
         lines = kept + ["", f"Fills remade by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on "
                         f"{datetime.now(timezone.utc):%Y-%m-%d}, {wall / 60:.0f} min."]
     if args.no_fills and Path(args.out).exists():  # keep the file's fill table and the note above it

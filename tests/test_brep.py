@@ -216,6 +216,19 @@ def test_the_cli_in_two_processes_writes_the_same_bytes(tmp_path):
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and not (tmp_path / "c.step").exists()
 
 
+def test_the_iwp_cell_is_the_same_from_a_command_and_in_process(tmp_path):
+    """As its own process, the command builds the skeleton in a forked child (pool.Beside;
+    for I-WP 0.7 the first plane set fails there before the next works) and fits on every
+    core; through cli.main here, with OCP loaded and one worker, it does both itself."""
+    from helpers import run_cli, run_process
+
+    args = ["unitcell", "--type", "iwp", "--porosity", "0.7", "--quiet", "-o"]
+    proc = run_process(*args, tmp_path / "a.step")
+    assert proc.returncode == 0, proc.stderr
+    assert run_cli(*args, tmp_path / "b.step").returncode == 0
+    assert (tmp_path / "a.step").read_bytes() == (tmp_path / "b.step").read_bytes()
+
+
 def test_chart_fits_fork_only_when_it_pays(monkeypatch):
     from tpms_cad.brep.pool import MIN_ITEMS_PER_WORKER, worker_count
 
@@ -246,8 +259,8 @@ with one_blas_thread():
     blas = [x for x in threadpool_info() if x["user_api"] == "blas"]
     print(len(blas), sorted({x["num_threads"] for x in blas}))
 """
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                         env=user_environment())
+    env = {**user_environment(), "OPENBLAS_NUM_THREADS": "2"}  # as on a 2-core machine, also on one core
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert out.returncode == 0, out.stderr
     count, threads = out.stdout.split(" ", 1)
     assert int(count) >= 1 and threads.strip() == "[1]"
@@ -258,20 +271,28 @@ def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch)
     answer, its errors and every way it can fail to answer (an answer that does not pickle, a
     child killed) must end as if the task had run here."""
     import os
+    import pickle
     import signal
 
     from tpms_cad.brep.pool import Beside
 
+    import threading
+
+    import tpms_cad.brep.pool as pool
+
     here = os.getpid()
     monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
+    monkeypatch.setattr(pool.threading, "active_count", lambda: 1)  # pytest-xdist runs threads here
     assert Beside(os.getpid).result() != here  # it ran in another process
-    assert Beside(lambda: np.arange(5.0)).result().tolist() == [0, 1, 2, 3, 4]
+    pid, values = Beside(lambda: (os.getpid(), np.arange(5.0))).result()
+    assert pid != here and values.tolist() == [0, 1, 2, 3, 4]
 
     def fails():
-        raise ValidationError("box (2, 2, 2): two loops bound one surface piece")
+        raise ValidationError(f"two loops bound one surface piece (in {'the child' if os.getpid() != here else 'here'})")
 
-    with pytest.raises(ValidationError, match="two loops bound"):
+    with pytest.raises(ValidationError, match=r"\(in the child\)") as raised:
         Beside(fails).result()
+    assert "raised in the forked child" in "".join(raised.value.__notes__)
 
     def unpicklable():
         return lambda: os.getpid()
@@ -286,6 +307,22 @@ def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch)
     assert Beside(dies_in_the_child).result() == "done here"
     monkeypatch.setenv("TPMS_CAD_WORKERS", "1")
     assert Beside(os.getpid).result() == here  # one worker: no child
+    monkeypatch.undo()  # the real thread count again, and another thread running: no fork
+    monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert Beside(os.getpid).result() == here
+    finally:
+        stop.set()
+        other.join()
+    # the skeleton of a spec whose generated function does not pickle goes without its spec
+    from tpms_cad.api import _detached
+    from tpms_cad.brep.cells import build_skeleton
+
+    spec = make_spec(equation="cos(X) + cos(Y) + cos(Z)", porosity=0.7)
+    assert pickle.loads(pickle.dumps(_detached(build_skeleton(spec)))).charts
 
 
 def test_gyroid_fragments_are_dropped_and_reported_or_kept():

@@ -154,7 +154,7 @@ def _refusing_gmsh(monkeypatch, refused_call: int) -> None:
     """gmsh refuses the refused_call-th mesh again (1: the first round's finer mesh)."""
     import tpms_cad.mesh.tets as tets
 
-    real, calls = tets._mesh_again, []
+    real, calls = getattr(tets._mesh_again, "real", tets._mesh_again), []
 
     def mesh_again(gmsh):
         calls.append(1)
@@ -162,6 +162,7 @@ def _refusing_gmsh(monkeypatch, refused_call: int) -> None:
             raise ValidationError("gmsh could not mesh the volume (PLC Error: a segment and a facet intersect)")
         real(gmsh)
 
+    mesh_again.real = real  # a second use wraps gmsh's own, not the first wrapper
     monkeypatch.setattr(tets, "_mesh_again", mesh_again)
 
 
@@ -181,6 +182,21 @@ def test_a_refused_finer_mesh_keeps_the_last_mesh_gmsh_made(tmp_path, step_file,
     _refusing_gmsh(monkeypatch, refused_call=1)
     m = tet_mesh(step, tmp_path / "b.msh", cell_size=1.0, min_sicn=0.33, force=True)
     assert m.poor_elements == 13 and any("so the first mesh is kept" in n for n in m.notes), m.notes
+
+
+@pytest.mark.slow
+def test_a_refused_finer_mesh_keeps_the_best_mesh_not_the_last(tmp_path, step_file, monkeypatch):
+    """At bar 0.36 the rounds go 25 -> 7 -> 19 (-> 50): a round can make more poor tets than the
+    one before. gmsh refusing the third finer mesh leaves the mesh with 7, not the one with 19."""
+    import tpms_cad.mesh.tets as tets
+
+    monkeypatch.setattr(tets, "REFINE_MAX_SHARE", 0.01)
+    _, step = _step(step_file, "gyroid", 0.7)
+    _refusing_gmsh(monkeypatch, refused_call=3)
+    m = tet_mesh(step, tmp_path / "a.msh", cell_size=1.0, min_sicn=0.36, force=True)
+    assert m.poor_elements == 7, m.notes
+    assert any(n.endswith("25 -> 7 -> 19 poor tets; gmsh could not mesh finer again, so the mesh with 7 is kept")
+               for n in m.notes), m.notes
 
 
 @pytest.mark.parametrize("args,message", [

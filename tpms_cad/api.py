@@ -197,13 +197,13 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
     sk, pending = None, None
-    if skeleton is not None and boxes is None and replace(skeleton.spec, cells=spec.cells) == spec:
-        sk = replace(skeleton, spec=spec)  # the cell is the same: only assemble reads the counts
-    elif "OCP" not in sys.modules:
-        # a command's first build: the skeleton (numpy only) is built on another core while
-        # this process imports OCP, about a second of dynamic linking
-        pending = Beside(lambda: _detached(build_skeleton(spec, m=boxes)))
     try:
+        if skeleton is not None and boxes is None and replace(skeleton.spec, cells=spec.cells) == spec:
+            sk = replace(skeleton, spec=spec)  # the cell is the same: only assemble reads the counts
+        elif "OCP" not in sys.modules:
+            # a command's first build: the skeleton (no OCC in it) is built on another core
+            # while this process imports OCP, about a second of dynamic linking
+            pending = Beside(lambda: _detached(build_skeleton(spec, m=boxes)))
         from .analysis.verify import check_brep, volume
         from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
         from .brep.plates import add_plates

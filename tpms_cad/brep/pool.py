@@ -1,4 +1,5 @@
-"""Chart fits on every core: a forked process pool over independent work items.
+"""Fits on every core: a forked process pool over independent work items (the curves, then
+the charts of a cell).
 
 A cell's chart fits (least squares, Newton heights, pcurves) are independent numpy work of a
 few milliseconds each, dominated by Python overhead, so threads do not help and processes do.
@@ -6,8 +7,8 @@ Forked workers inherit the skeleton as it is in memory, so only chart indices go
 fitted coefficients come back. Results are returned in item order and do not depend on how
 the items were split, so the geometry is the same with 1 or N workers.
 
-`Beside` runs one task in a forked child while this process does something else (the
-command's import of OCP, a second of dynamic linking, beside the skeleton's numpy work).
+`Beside` runs one task in a forked child while this process does something else (a
+command's import of OCP, a second of dynamic linking, beside the skeleton, which needs no OCC).
 
 TPMS_CAD_WORKERS=1 turns both off (study workers set it: their cases already fill the cores).
 """
@@ -18,6 +19,8 @@ import importlib
 import multiprocessing
 import os
 import signal
+import threading
+import traceback
 from contextlib import contextmanager
 from typing import Callable, Generic, Iterator, TypeVar
 
@@ -53,8 +56,7 @@ def one_blas_thread() -> Iterator[None]:
     the I-WP cell's fits: 2.4 s -> 1.8 s in one process, 3.0 s -> 1.3 s on two workers.
     threadpoolctl limits only the libraries loaded when it starts, and scipy.linalg brings an
     OpenBLAS of its own: loaded later (a command's first build), the Cholesky solves ran on
-    two threads per worker, and the diamond cell at tolerance 1e-5 L fitted in 5-10 s on two
-    workers against 3.8 s in one process."""
+    every core in each worker (the diamond cell at 1e-5 L: 8-24 s a command, 5 s after)."""
     from threadpoolctl import threadpool_limits
 
     importlib.import_module("scipy.linalg")  # scipy's own OpenBLAS, loaded now so that the limit covers it
@@ -93,28 +95,41 @@ def ordered_map(task: Callable[[int], R], count: int) -> Iterator[R]:
         _task = None
 
 
+def _may_fork_beside() -> bool:
+    """Two cores or more, fork available, not a daemon, and no other thread in this process (a
+    fork copies only the calling thread: a lock another one held stays locked in the child)."""
+    return worker_count(2 * MIN_ITEMS_PER_WORKER) > 1 and threading.active_count() == 1
+
 
 class Beside(Generic[R]):
     """task() started in a forked child; result() waits for it and returns it (or raises what
-    it raised). With one worker, or where fork is unavailable, result() runs task() itself; so
-    it does if the child dies without an answer (killed, out of memory). The result comes back
-    pickled, so it must pickle. cancel() stops a child whose result is no longer wanted."""
+    it raised, with the child's traceback as a note). Where forking does not pay or is not
+    safe (_may_fork_beside), result() runs task() itself; so it does if the child cannot be
+    started, dies without an answer (killed, out of memory) or sends one that does not pickle
+    or unpickle. cancel() stops a child whose result is no longer wanted."""
 
     def __init__(self, task: Callable[[], R]) -> None:
         self._task = task
         self._process = self._conn = None
-        if worker_count(2 * MIN_ITEMS_PER_WORKER) > 1:  # two cores or more, fork, not a daemon
-            context = multiprocessing.get_context("fork")
-            self._conn, child_end = context.Pipe(duplex=False)
+        if not _may_fork_beside():
+            return
+        context = multiprocessing.get_context("fork")
+        self._conn, child_end = context.Pipe(duplex=False)
+        try:
             self._process = context.Process(target=self._serve, args=(child_end,), daemon=True)
             self._process.start()
+        except OSError:  # no process to be had (EAGAIN, ENOMEM): the work is done here
+            self._process = None
+            self._conn.close()
+        finally:
             child_end.close()
 
     def _serve(self, conn) -> None:
         _worker_signals()
         try:
             answer = ("value", self._task())
-        except BaseException as exc:  # handed to the parent as it is
+        except BaseException as exc:  # handed to the parent, with where it was raised
+            exc.add_note("raised in the forked child (tpms_cad.brep.pool.Beside):\n" + traceback.format_exc())
             answer = ("error", exc)
         try:
             conn.send(answer)
@@ -125,17 +140,24 @@ class Beside(Generic[R]):
     def result(self) -> R:
         if self._process is None:
             return self._task()
+        answer = None
         try:
-            kind, value = self._conn.recv()
-        except EOFError:  # the child died without an answer: do the work here
-            kind, value = "value", self._task()
+            answer = self._conn.recv()
+        except Exception:  # no answer (EOFError: the child died), or one that does not unpickle
+            pass
         finally:
+            if answer is not None:
+                self._process.join(timeout=10.0)  # it leaves once its answer is sent
             self.cancel()
+        if answer is None:
+            return self._task()
+        kind, value = answer
         if kind == "error":
             raise value
         return value
 
     def cancel(self) -> None:
+        """Stop the child if it still runs (idempotent); result() then runs the task here."""
         if self._process is not None:
             if self._process.is_alive():
                 self._process.terminate()

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from types import MappingProxyType
+from typing import Mapping
 
 import numpy as np
 
@@ -174,17 +176,18 @@ def _norm_edge(axis: int, p: int, nodes: dict[int, int], m: int) -> tuple[EdgeKe
     return tuple(key), tuple(off)  # type: ignore[return-value]
 
 
-@lru_cache(maxsize=None)  # asked for each end of every contour; callers only read the dict
-def face_boundary_edges(face: FaceKey, m: int) -> dict[str, tuple[EdgeKey, Offset]]:
-    """The four edges of a template face: 'b0','b1' run along c at b-node pb / pb+1; 'c0','c1' along b."""
+@lru_cache(maxsize=None)  # asked for each end of every contour
+def face_boundary_edges(face: FaceKey, m: int) -> Mapping[str, tuple[EdgeKey, Offset]]:
+    """The four edges of a template face: 'b0','b1' run along c at b-node pb / pb+1; 'c0','c1'
+    along b (read-only: every caller shares the cached mapping)."""
     axis, q, pb, pc = face
     b, c = other_axes(axis)
-    return {
+    return MappingProxyType({
         "b0": _norm_edge(c, pc, {axis: q, b: pb}, m),
         "b1": _norm_edge(c, pc, {axis: q, b: pb + 1}, m),
         "c0": _norm_edge(b, pb, {axis: q, c: pc}, m),
         "c1": _norm_edge(b, pb, {axis: q, c: pc + 1}, m),
-    }
+    })
 
 
 def box_faces(box: tuple[int, int, int], m: int) -> list[tuple[FaceKey, Offset]]:

@@ -145,12 +145,14 @@ def _node_points(gmsh) -> tuple[np.ndarray, np.ndarray]:
     return node_tags, points
 
 
-def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) -> list[int]:
-    """Mesh again, finer round the few tets below min_sicn (see REFINE_ROUNDS); the counts of
-    poor tets before and after each round, or [] when nothing was refined. If gmsh refuses a
-    round's finer mesh, the last mesh it made is made again and kept (the counts end in -1)."""
+def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) -> tuple[list[int], int | None]:
+    """Mesh again, finer round the few tets below min_sicn (see REFINE_ROUNDS): the counts of
+    poor tets of each mesh made ([] when nothing was refined), and None, or, when gmsh refused
+    a round's finer mesh, which mesh was made again and kept: the one with the fewest poor tets
+    (a round can make more than the last; the first mesh is 0)."""
     counts: list[int] = []
     fields: list[int] = []  # the balls of the rounds gmsh meshed, and each round's Min of them
+    made_with: list[int | None] = [None]  # the Min field each mesh was made with (the first: none)
     for round_ in range(REFINE_ROUNDS + 1):
         centres, total = _poor_tet_centres(gmsh, min_sicn)
         counts.append(len(centres))
@@ -172,15 +174,19 @@ def _refine_poor_tets(gmsh, size: float, min_sicn: float, progress: Progress) ->
         gmsh.model.mesh.field.setAsBackgroundMesh(smallest)
         try:
             _mesh_again(gmsh)
-        except ValidationError:  # gmsh refused the finer mesh: the last one it made is judged
-            if fields:
-                gmsh.model.mesh.field.setAsBackgroundMesh(fields[-1])
-            for tag in balls + [smallest]:
-                gmsh.model.mesh.field.remove(tag)
+        except ValidationError:  # gmsh refused the finer mesh: the best one it made is judged
+            kept = int(np.argmin(counts))
+            field = made_with[kept]
+            if field is not None:
+                gmsh.model.mesh.field.setAsBackgroundMesh(field)
+            for tag in fields + balls + [smallest]:
+                if field is None or tag > field:  # fields are numbered as they were added
+                    gmsh.model.mesh.field.remove(tag)
             _mesh_again(gmsh)
-            return counts + [-1]
+            return counts, kept
         fields += balls + [smallest]
-    return counts if len(counts) > 1 else []
+        made_with.append(smallest)
+    return (counts if len(counts) > 1 else []), None
 
 
 def _mesh_again(gmsh) -> None:
@@ -269,15 +275,16 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         check_memory(tet_memory(solid, size, triangles), what, memory_force)
         progress.step("gmsh: meshing the volume")
         _gmsh_step("the volume", lambda: gmsh.model.mesh.generate(3))
-        refined = _refine_poor_tets(gmsh, size, min_sicn, progress)
+        refined, kept = _refine_poor_tets(gmsh, size, min_sicn, progress)
         result_notes = []
-        if refined and refined[-1] < 0 and len(refined) == 2:
+        if kept is not None and len(refined) == 1:
             result_notes.append(f"{refined[0]} tets below SICN {min_sicn:g}: gmsh could not mesh finer round "
                                 "them, so the first mesh is kept")
-        elif refined and refined[-1] < 0:
+        elif kept is not None:
+            which = "the first mesh" if kept == 0 else f"the mesh with {refined[kept]}"
             result_notes.append(f"tets below SICN {min_sicn:g} meshed again finer round them: "
-                                + " -> ".join(map(str, refined[:-1])) + " poor tets; gmsh could not mesh finer "
-                                f"again, so the mesh with {refined[-2]} is kept")
+                                + " -> ".join(map(str, refined)) + f" poor tets; gmsh could not mesh finer "
+                                f"again, so {which} is kept")
         elif refined:
             result_notes.append(f"tets below SICN {min_sicn:g} meshed again finer round them: "
                                 + " -> ".join(map(str, refined)) + " poor tets")
