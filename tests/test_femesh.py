@@ -166,21 +166,26 @@ def _refusing_gmsh(monkeypatch, refused_call: int) -> None:
     monkeypatch.setattr(tets, "_mesh_again", mesh_again)
 
 
-def test_a_refused_finer_mesh_keeps_the_last_mesh_gmsh_made(tmp_path, step_file, monkeypatch):
-    """The gyroid 0.7 cell at bar 0.33 (more poor tets allowed than by default) refines
-    13 -> 2 -> 0. If gmsh refuses the second round's mesh, the first round's (2 poor tets) is
-    made again and judged, not the first mesh (13); if it refuses the first round's, the first."""
+def _mesh_refused_at(tmp_path, step_file, monkeypatch, bar: float, refused_call: int, name: str):
+    """The gyroid 0.7 cell meshed (forced) at `bar`, more poor tets allowed than by default,
+    with gmsh refusing its refused_call-th mesh again."""
     import tpms_cad.mesh.tets as tets
 
     monkeypatch.setattr(tets, "REFINE_MAX_SHARE", 0.01)
     _, step = _step(step_file, "gyroid", 0.7)
-    _refusing_gmsh(monkeypatch, refused_call=2)
-    m = tet_mesh(step, tmp_path / "a.msh", cell_size=1.0, min_sicn=0.33, force=True)
+    _refusing_gmsh(monkeypatch, refused_call)
+    return tet_mesh(step, tmp_path / name, cell_size=1.0, min_sicn=bar, force=True)
+
+
+def test_a_refused_finer_mesh_keeps_the_better_mesh_gmsh_made(tmp_path, step_file, monkeypatch):
+    """The gyroid 0.7 cell at bar 0.33 refines 13 -> 2 -> 0. If gmsh refuses the second
+    round's mesh, the first round's (2 poor tets) is made again and judged, not the first mesh
+    (13); if it refuses the first round's, the first."""
+    m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.33, 2, "a.msh")
     assert m.poor_elements == 2, m.notes
     assert any(n.endswith("13 -> 2 poor tets; gmsh could not mesh finer again, so the mesh with 2 is kept")
                for n in m.notes), m.notes
-    _refusing_gmsh(monkeypatch, refused_call=1)
-    m = tet_mesh(step, tmp_path / "b.msh", cell_size=1.0, min_sicn=0.33, force=True)
+    m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.33, 1, "b.msh")
     assert m.poor_elements == 13 and any("so the first mesh is kept" in n for n in m.notes), m.notes
 
 
@@ -188,12 +193,7 @@ def test_a_refused_finer_mesh_keeps_the_last_mesh_gmsh_made(tmp_path, step_file,
 def test_a_refused_finer_mesh_keeps_the_best_mesh_not_the_last(tmp_path, step_file, monkeypatch):
     """At bar 0.36 the rounds go 25 -> 7 -> 19 (-> 50): a round can make more poor tets than the
     one before. gmsh refusing the third finer mesh leaves the mesh with 7, not the one with 19."""
-    import tpms_cad.mesh.tets as tets
-
-    monkeypatch.setattr(tets, "REFINE_MAX_SHARE", 0.01)
-    _, step = _step(step_file, "gyroid", 0.7)
-    _refusing_gmsh(monkeypatch, refused_call=3)
-    m = tet_mesh(step, tmp_path / "a.msh", cell_size=1.0, min_sicn=0.36, force=True)
+    m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.36, 3, "a.msh")
     assert m.poor_elements == 7, m.notes
     assert any(n.endswith("25 -> 7 -> 19 poor tets; gmsh could not mesh finer again, so the mesh with 7 is kept")
                for n in m.notes), m.notes

@@ -48,15 +48,20 @@ def _joined(sk: CellSkeleton, a: list[Use], b: list[Use], key: tuple) -> list[Us
     return a + b
 
 
-def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]], normals: list[np.ndarray],
+def _union_normals(a: Chart, b: Chart) -> np.ndarray:
+    return np.concatenate([a.mesh_normals, b.mesh_normals])
+
+
+def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]],
                 known: dict) -> tuple[list[np.ndarray], list[float]]:
     """Axis and cone of each pair's union. A pair that neither side of was merged in the last
     round is the same as before: its answer is kept (keyed by the two charts, held alive
-    there, so a new chart cannot take a freed one's id). Most of the later rounds' pairs are."""
-    todo = [k for k, (i, j) in enumerate(pairs) if (id(charts[i]), id(charts[j])) not in known]
-    for k, axis in zip(todo, cone_axes([normals[k] for k in todo], sample=128)):
-        i, j = pairs[k]
-        cone = float(np.degrees(np.arccos(np.clip(normals[k] @ axis, -1, 1))).max())
+    there, so a new chart cannot take a freed one's id), and its normals are not gathered
+    again. Most of the later rounds' pairs are."""
+    todo = [(i, j) for i, j in pairs if (id(charts[i]), id(charts[j])) not in known]
+    normals = [_union_normals(charts[i], charts[j]) for i, j in todo]
+    for (i, j), nrm, axis in zip(todo, normals, cone_axes(normals, sample=128)):
+        cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
         known[(id(charts[i]), id(charts[j]))] = (charts[i], charts[j], axis, cone)
     answers = [known[(id(charts[i]), id(charts[j]))] for i, j in pairs]
     return [a[2] for a in answers], [a[3] for a in answers]
@@ -79,8 +84,7 @@ def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
         candidates = sorted((pair, keys[0]) for pair, keys in pairs.items() if len(keys) == 1)
         if not candidates:
             break
-        normals = [np.concatenate([charts[i].mesh_normals, charts[j].mesh_normals]) for (i, j), _ in candidates]
-        axes, cones = _pair_cones(charts, [pair for pair, _ in candidates], normals, known)
+        axes, cones = _pair_cones(charts, [pair for pair, _ in candidates], known)
         merged: dict[int, Chart] = {}
         absorbed: set[int] = set()
         for k in sorted(range(len(candidates)), key=lambda k: (cones[k], k)):
@@ -92,7 +96,7 @@ def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
                 continue
             a, b = charts[i], charts[j]
             merged[i] = Chart(a.box, a.level, loop, axes[k],
-                              np.concatenate([a.mesh_vertices, b.mesh_vertices]), normals[k])
+                              np.concatenate([a.mesh_vertices, b.mesh_vertices]), _union_normals(a, b))
             absorbed.add(j)
         if not merged:
             break
