@@ -105,6 +105,7 @@ def test_filled_cylinder_is_one_valid_closed_solid(small_cylinder):
     assert rep["valid"] and rep["solids"] == 1 and rep["free_edges"] == 0
     assert rep["deviation_points"] > 1000 and rep["deviation_max_mm"] <= 2e-3
     assert rep["cut_faces"] > 0 and rep["cut_faces_off_surface"] == 0
+    assert rep["cut_route"] == "split"  # a built-in body: only the faces crossing its surface are cut
     shape = occ_read_step(out)
     assert occ_valid(shape) and occ_free_edges(shape) == 0
     # The booleans' curve ends are pinned to their vertices (implant.edge_ends): before that the
@@ -210,7 +211,8 @@ def test_a_real_skin_fill_is_hollowed_without_a_boolean(monkeypatch):
     body = bodies.cylinder(4, 3)
     plan = plan_fill(body, "gyroid", porosity=0.7, cell_size=2, skin=0.4)
     placed = bodies.moved(build_brep(plan.spec).occ, plan.corner)
-    pores, pores_volume, _ = fill._lattice_part(placed, plan.region, volume(plan.region), 1e-4, 0.4, Progress.quiet())
+    pores, pores_volume, *_ = fill._lattice_part(placed, plan.region, volume(plan.region), 1e-4, body, 0.4,
+                                                 plan.spec, plan.corner, Progress.quiet())
     by_cut = fill.cut(body.shape, pores, "the test's cut", 1e-4)
 
     def no_boolean(*args):
@@ -317,6 +319,7 @@ def test_a_step_body_is_filled(tmp_path):
     v, _ = estimate(plan, in_box(lo, size), primitive, hi, 0.3, lo)
     assert rep["volume_mm3"] == pytest.approx(v, rel=0.005)
     assert occ_valid(occ_read_step(out))
+    assert rep["cut_route"] == "occt"  # a STEP body has no exact distance to split by
 
 
 def test_origin_shifts_the_lattice_phase(tmp_path):

@@ -48,6 +48,11 @@ class Network(StrEnum):
         accurately even where the sheet is a voxel thick."""
         return (f * f - c * c) / (2.0 * c) if self is Network.SHEET else f - c
 
+    def distance(self, f: np.ndarray, grad_norm: np.ndarray, c: float) -> np.ndarray:
+        """First-order signed distance (< 0 inside) to the network's boundary, from F and |grad F|:
+        (|F| - c) / |grad F| for the sheet, (F - c) / |grad F| for the solid."""
+        return ((np.abs(f) if self is Network.SHEET else f) - c) / np.maximum(grad_norm, 1e-300)
+
     def nearest_level(self, f: np.ndarray, c: float) -> np.ndarray | float:
         """The level of the boundary surface on f's side: +-c for the sheet, c for the solid."""
         return c * np.sign(f) if self is Network.SHEET else c

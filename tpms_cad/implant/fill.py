@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
@@ -32,10 +33,11 @@ from ..errors import InputError, ValidationError
 from ..occtools import faces, shells, solids, triangulation
 from ..progress import Progress
 from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
-from .bodies import Body, as_brep, missed_lattice, moved
+from .bodies import Body, Distance, as_brep, missed_lattice, moved
 from .edge_ends import PinnedEnds, pin_edge_ends
 from .placement import Placement, ranked_placements
 from .cut import FUZZY_SHARE, common, cut
+from .split_cut import split_boolean
 
 MAX_FILL_FACES = 60_000  # estimated B-rep faces above which a fill is refused (booleans' time, memory)
 # Without a skin the body's surface must stay this far (x cell size) inside the lattice's box:
@@ -211,6 +213,7 @@ class FillResult(BrepResult):
     cut_faces: int = 0
     cut_faces_off: int = 0  # cut faces with a sample farther than the tolerance from the body's surface
     pinned_ends: PinnedEnds | None = None  # the boolean's curve ends moved onto their vertices
+    cut_route: str = ""  # "split": only the faces crossing the body's surface were cut; "occt": OCCT's boolean
 
     @property
     def volume_fraction(self) -> float:
@@ -265,6 +268,7 @@ class FillResult(BrepResult):
             "pinned_curve_ends": self.pinned_ends.ends if self.pinned_ends else 0,
             "unpinned_curve_ends": self.pinned_ends.left if self.pinned_ends else 0,
             "largest_pinned_gap_mm": self.pinned_ends.largest_gap if self.pinned_ends else 0.0,
+            "cut_route": self.cut_route,
             "dropped_pieces": len(self.dropped_pieces), "dropped_piece_volume_mm3": sum(self.dropped_pieces),
             "notes": list(c.notes),
             "cells": list(self.spec.cells), "lattice_corner_mm": list(self.plan.corner),
@@ -322,21 +326,61 @@ def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, in
     return check, cut_faces, cut_off
 
 
-def _lattice_part(placed, region, region_volume: float, fuzzy: float, skin: float, progress: Progress) -> tuple:
-    """(the part of the lattice the body keeps, its volume, the lattice's share of the region it fills).
+def _material_distance(spec: LatticeSpec, corner) -> Distance:
+    """Signed distance (first order, < 0 in the material) to the lattice's level surfaces, the
+    lattice's cell corner at `corner`."""
+    origin = np.asarray(corner, float)
+
+    def distance(points: np.ndarray) -> np.ndarray:
+        local = points - origin
+        grad = np.linalg.norm(spec.surface.field_gradient(local, spec.cell_size), axis=1)
+        return spec.network.distance(spec.surface.field(local, spec.cell_size), grad, spec.level)
+
+    return distance
+
+
+def _region_distance(body: Body, skin: float) -> Distance | None:
+    """The exact signed distance of what the lattice is cut to (cut_region), if the body has one:
+    a built-in body's inset by t is {d <= -t}, so its distance is d + t."""
+    if body.distance is None:
+        return None
+    return body.distance if not skin else (lambda p: body.distance(p) + skin)
+
+
+class LatticePart(NamedTuple):
+    """What the first boolean of a fill made."""
+
+    part: TopoDS_Shape  # the lattice the body keeps (no skin), or the pores (a skin)
+    volume: float
+    share: float  # the lattice's share of the region it fills
+    route: str  # "split" (split_cut) or "occt" (OCCT's boolean on the whole lattice)
+    volumes: list[float] | None  # of each solid of part, when known
+    unclear: str | None  # why the split cut, tried, was not clear
+
+
+def _lattice_part(placed, region, region_volume: float, fuzzy: float, body: Body, skin: float, spec: LatticeSpec,
+                  corner, progress: Progress) -> LatticePart:
+    """The lattice's part in the body, or with a skin the pores.
 
     No skin: lattice ∩ body (region: the body). A skin: the pores, inset − lattice (region: the
     skin's inset), which the body is hollowed by afterwards (_hollowed); the share is known
-    after this first boolean, so a placement that lost the lattice costs one boolean, not two."""
-    if not skin:
-        progress.step("cutting the lattice to the body (OCCT boolean)")
-        part = common(placed, region, "cutting the lattice to the body", fuzzy)
-        part_volume = volume(part)
-        return part, part_volume, part_volume / region_volume
-    progress.step("cutting the lattice out of the skin's inside (OCCT boolean)")
-    part = cut(region, placed, "cutting the lattice out of the skin's inside", fuzzy)
-    part_volume = volume(part)
-    return part, part_volume, 1.0 - part_volume / region_volume
+    after this first boolean, so a placement that lost the lattice costs one boolean, not two.
+    A body with an exact distance is cut by splitting only the faces that cross its surface
+    (split_cut); OCCT's boolean when that is not clear, or the body has no distance."""
+    what = "cutting the lattice out of the skin's inside" if skin else "cutting the lattice to the body"
+    progress.step(what + " (OCCT boolean)")
+    region_distance = _region_distance(body, skin)
+    split = None if region_distance is None else split_boolean(
+        placed, region, region_distance, _material_distance(spec, corner), pores=bool(skin), fuzzy=fuzzy,
+        tolerance=spec.tolerance)
+    if split is not None and not isinstance(split, str):
+        part, volumes = split
+        part_volume, route = sum(volumes), "split"
+    else:
+        part = cut(region, placed, what, fuzzy) if skin else common(placed, region, what, fuzzy)
+        part_volume, volumes, route = volume(part), None, "occt"
+    share = 1.0 - part_volume / region_volume if skin else part_volume / region_volume
+    return LatticePart(part, part_volume, share, route, volumes, split if isinstance(split, str) else None)
 
 
 def _hollowed(body: Body, voided_volume: float, pores, region, t: float, fuzzy: float, progress: Progress):
@@ -436,8 +480,8 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
         times["lattice"] = times.get("lattice", 0.0) + time.perf_counter() - t1
         t1 = time.perf_counter()
         fuzzy = FUZZY_SHARE * spec.tolerance
-        part, part_volume, share = _lattice_part(moved(covering, corner), region, region_volume, fuzzy, t,
-                                                 progress)
+        part, part_volume, share, route, part_volumes, unclear = _lattice_part(
+            moved(covering, corner), region, region_volume, fuzzy, body, t, spec, corner, progress)
         times["booleans"] = times.get("booleans", 0.0) + time.perf_counter() - t1
         if abs(share - spec.volume_fraction) <= FILL_FRACTION_ERROR and solids(part):
             break
@@ -449,6 +493,8 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
                                  "STL output (-o part.stl) does not use them"))
     if attempt:
         notes[-1] += f"; the lattice was shifted to a corner at {tuple(round(c, 6) for c in corner)}"
+    if isinstance(unclear, str):
+        notes.append(f"the split cut was not clear ({unclear}), so OCCT's boolean cut the whole lattice")
     result = part
     if t:
         t1 = time.perf_counter()
@@ -461,7 +507,10 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
         raise ValidationError("OCCT's boolean left no solid while hollowing the body by the pores")
     # the largest piece is kept; a single one needs no volume here (measure() takes it), and
     # on the tube each integral is 2-3 s
-    volumes = [volume(p) for p in pieces] if len(pieces) > 1 else [0.0]
+    if not t and part_volumes is not None:
+        volumes = part_volumes
+    else:
+        volumes = [volume(p) for p in pieces] if len(pieces) > 1 else [0.0]
     keep = int(np.argmax(volumes))
     dropped = [v for i, v in enumerate(volumes) if i != keep]
     t2 = time.perf_counter()
@@ -478,4 +527,5 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     return FillResult(spec, shape, check, stage_seconds=times, boxes_per_cell=lattice.boxes_per_cell,
                       max_poles=lattice.max_poles, fit_attempts=lattice.fit_attempts, fit_share=lattice.fit_share,
                       plan=placed_plan, body_volume=body_volume, skin_volume=skin_volume,
-                      dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off, pinned_ends=pinned)
+                      dropped_pieces=dropped, cut_faces=cut_faces, cut_faces_off=cut_off, pinned_ends=pinned,
+                      cut_route=route)

@@ -1,0 +1,98 @@
+"""The split cut (implant/split_cut.py): the same solid as OCCT's boolean, from splitting only
+the faces that cross the body's surface."""
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from OCP.BRepAdaptor import BRepAdaptor_Surface
+from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
+from OCP.gp import gp_Pnt
+
+from tpms_cad.api import build_brep
+from tpms_cad.implant import bodies, fill
+from tpms_cad.implant.cut import common, cut
+from tpms_cad.implant.edge_ends import pin_edge_ends
+from tpms_cad.implant.split_cut import _by_neighbours, face_sides, split_boolean
+from tpms_cad.occtools import faces, solids
+
+from helpers import occ_free_edges, occ_valid, occ_volume
+
+
+def _kinds(shape) -> dict[int, int]:
+    """How many faces of each surface kind (plane, cylinder, B-spline, ...)."""
+    return dict(Counter(int(BRepAdaptor_Surface(face).GetType()) for face in faces(shape)))
+
+
+@pytest.fixture(scope="module")
+def small_cylinder_lattice():
+    """The D 4 x H 3 mm cylinder's gyroid 0.7 lattice of 2 mm cells, placed, with and without a
+    0.4 mm skin (the lattice is the same; the region differs)."""
+    body = bodies.cylinder(4, 3)
+    plan = fill.plan_fill(body, "gyroid", porosity=0.7, cell_size=2)
+    placed = bodies.moved(build_brep(plan.spec).occ, plan.corner)
+    return body, plan, placed
+
+
+@pytest.mark.parametrize("skin", [0.0, 0.4], ids=["common", "pores"])
+def test_split_cut_gives_occt_booleans_solid(small_cylinder_lattice, skin):
+    """Lattice ∩ body (no skin) and the skin's inside − lattice (the pores): the same faces as
+    OCCT's Common / Cut of the whole lattice, each solid valid, closed and outward, and, with the
+    cut edges' curve ends pinned to their vertices, the same volume. Unpinned, the volumes differ
+    by 4e-4 without a skin: this cylinder touches the lattice's box planes x = 2 and y = 4 along a
+    line, and OCCT's common leaves a cut curve ending 0.011 mm from its (tolerant) vertex there,
+    where the split's ends within 1e-3 mm."""
+    body, plan, placed = small_cylinder_lattice
+    spec, fuzzy = plan.spec, fill.FUZZY_SHARE * plan.spec.tolerance
+    region = fill.cut_region(body, skin)
+    split = split_boolean(placed, region, fill._region_distance(body, skin),
+                          fill._material_distance(spec, plan.corner), pores=bool(skin), fuzzy=fuzzy,
+                          tolerance=spec.tolerance)
+    assert not isinstance(split, str), split
+    part, volumes = split
+    by_occt = cut(region, placed, "the test's cut", fuzzy) if skin else common(placed, region, "the test's common", fuzzy)
+    assert len(volumes) == len(solids(by_occt)) and all(v > 0 for v in volumes)
+    assert sum(volumes) == pytest.approx(occ_volume(by_occt), rel=1e-3)
+    assert _kinds(part) == _kinds(by_occt)
+    for mine, theirs in zip(sorted(solids(part), key=occ_volume), sorted(solids(by_occt), key=occ_volume)):
+        assert occ_valid(mine) and occ_free_edges(mine) == 0
+        pinned, ends = pin_edge_ends(mine)
+        assert ends.left == 0 and ends.largest_gap <= spec.tolerance
+        assert occ_volume(pinned) == pytest.approx(occ_volume(pin_edge_ends(theirs)[0]), rel=1e-6)
+
+
+def test_faces_are_sided_by_their_boxes():
+    """A unit cube's faces against spheres round its centre: all inside r = 1, all outside a
+    small sphere far away, and crossing a sphere through the cube's middle."""
+    cube = list(faces(BRepPrimAPI_MakeBox(gp_Pnt(-0.5, -0.5, -0.5), 1, 1, 1).Shape()))
+
+    def sphere(centre, r):
+        return lambda p: np.linalg.norm(p - np.asarray(centre), axis=-1) - r
+
+    assert (face_sides(cube, sphere((0, 0, 0), 1.0), 0.01) == -1).all()  # corners at 0.87
+    assert (face_sides(cube, sphere((5, 0, 0), 1.0), 0.01) == 1).all()
+    assert (face_sides(cube, sphere((0, 0, 0), 0.6), 0.01) == 0).all()  # each face crosses r = 0.6
+    assert (face_sides(cube, sphere((0, 0, 0), 0.8), 0.2) == 0).all()  # inside only by less than the margin
+
+
+def test_an_unclear_piece_is_kept_or_dropped_so_that_its_edges_close():
+    """Five faces of a cube kept: the sixth, unclear, is kept (each of its edges has one kept
+    neighbour); a face with no kept neighbour is dropped; two unclear faces that share an edge
+    are not decided."""
+    cube = list(faces(BRepPrimAPI_MakeBox(1, 1, 1).Shape()))
+    other = list(faces(BRepPrimAPI_MakeBox(gp_Pnt(3, 0, 0), 1, 1, 1).Shape()))
+    assert _by_neighbours(cube[:5], cube[5:]) == [True]
+    assert _by_neighbours(cube[:5], [cube[5], other[0]]) == [True, False]
+    assert isinstance(_by_neighbours(cube[:3] + [cube[4]], [cube[3], cube[5]]), str)  # y = 1 and z = 1 meet
+    assert isinstance(_by_neighbours(cube[:2], [cube[5]]), str)  # two edges want it kept, two dropped
+
+
+def test_a_body_without_an_exact_distance_is_cut_by_occt(small_cylinder_lattice):
+    """A STEP or mesh body has no exact distance: the split is not tried, OCCT's boolean cuts."""
+    body, plan, placed = small_cylinder_lattice
+    from tpms_cad.progress import Progress
+
+    step_like = bodies.Body(body.name, body.shape, body.inset)
+    *_, route, volumes, unclear = fill._lattice_part(placed, body.shape, occ_volume(body.shape), 1e-4, step_like, 0.0,
+                                            plan.spec, plan.corner, Progress.quiet())
+    assert route == "occt" and volumes is None and unclear is None
