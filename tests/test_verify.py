@@ -64,3 +64,25 @@ def test_face_samples_of_a_moved_shape_lie_on_it():
     pts = np.concatenate(face_sample_points(sphere, 0.01))
     assert len(pts) > 100
     assert np.linalg.norm(pts - [10.0, 0.0, 0.0], axis=1) == pytest.approx(1.0, abs=1e-9)
+
+
+def test_faces_mesh_the_same_on_one_thread_or_several(monkeypatch):
+    """mesh_faces meshes on several threads when it may: the nodes and triangles of every face of
+    a diamond cell are the same as on one thread, so a check reports the same deviation."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
+
+    from tpms_cad.api import build_brep
+    from tpms_cad.brep import pool
+    from tpms_cad.occtools import faces, mesh_faces, triangles, triangulation
+    from tpms_cad.spec import make_spec
+
+    shape = build_brep(make_spec("diamond", porosity=0.7)).occ
+    meshes = []
+    for workers in (1, 2):
+        monkeypatch.setattr(pool, "worker_count", lambda items, n=workers: n)
+        copy = BRepBuilderAPI_Copy(shape).Shape()  # no mesh of the last round
+        mesh_faces(copy, 0.002, 0.3)
+        meshes.append([(m[0], triangles(m[1])) for m in map(triangulation, faces(copy))])
+    assert len(meshes[0]) == len(meshes[1]) > 100
+    for (n1, t1), (n2, t2) in zip(*meshes):
+        assert np.array_equal(n1, n2) and np.array_equal(t1, t2)

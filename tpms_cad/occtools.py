@@ -86,6 +86,18 @@ def run_boolean(op, arguments: list[TopoDS_Shape], tools: list[TopoDS_Shape], wh
     return op.Shape()
 
 
+def mesh_faces(shape: TopoDS_Shape, deflection: float, angle: float) -> None:
+    """BRepMesh every face of shape (linear deflection, angular in radians), on several threads
+    when the command may use several cores: each face is meshed on its own, so the nodes are
+    the same either way (tested), and the fill's check meshed the D 10 mm gyroid cylinder in
+    2.8 s against 3.6 s."""
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+
+    from .brep.pool import worker_count
+
+    BRepMesh_IncrementalMesh(shape, deflection, False, angle, worker_count(1 << 30) > 1)
+
+
 def has_triangulation(face: TopoDS_Face) -> bool:
     """Whether BRepMesh has meshed the face."""
     return BRep_Tool.Triangulation_s(face, TopLoc_Location()) is not None

@@ -14,14 +14,14 @@ import numpy as np
 from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepCheck import BRepCheck_Analyzer
 from OCP.BRepGProp import BRepGProp
-from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_Plane
 from OCP.GProp import GProp_GProps
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp_Explorer
 
 from ..field.surfaces import Surface
-from ..occtools import edge_face_map, faces, has_triangulation, max_tolerance, triangles, triangulation, uv_nodes
+from ..occtools import (edge_face_map, faces, has_triangulation, max_tolerance, mesh_faces, triangles,
+                        triangulation, uv_nodes)
 from ..spec import Planes
 
 
@@ -154,7 +154,7 @@ def face_sample_points(shape, deflection: float, caps: Planes | None = None,
                        tol: float = 1e-6) -> list[np.ndarray]:
     """Points inside each non-cap face: its triangulation nodes and the surface points at the
     (u, v) centroids of its triangles, so a flat facet is measured away from its corners too."""
-    BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
+    mesh_faces(shape, deflection, 0.3)
     out = []
     for face in faces(shape):
         if is_cap(face, caps, tol):
@@ -244,7 +244,7 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
 def bounding_box(shape, deflection: float) -> Box:
     """The box of the faces as bounded by their edges, from triangulation nodes (which lie on
     the faces): not the untrimmed surfaces', not the control points', not widened by tolerances."""
-    BRepMesh_IncrementalMesh(shape, deflection, False, 0.3, False)
+    mesh_faces(shape, deflection, 0.3)
     clouds = [m[0] for m in map(triangulation, faces(shape)) if m is not None]
     if not clouds:
         raise ValueError("the shape has no meshable faces")

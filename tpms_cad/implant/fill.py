@@ -20,7 +20,6 @@ import numpy as np
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
 from OCP.BRepClass3d import BRepClass3d_SolidClassifier
 from OCP.BRepLib import BRepLib
-from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_BSplineSurface
 from OCP.gp import gp_Pnt
 from OCP.TopAbs import TopAbs_IN, TopAbs_ON
@@ -30,7 +29,7 @@ from ..analysis.verify import BrepCheck, check_brep, judge, level_set_distance, 
 from ..api import BrepResult, build_covering_lattice
 from ..brep.topology import CellSkeleton
 from ..errors import InputError, ValidationError
-from ..occtools import faces, shells, solids, triangulation
+from ..occtools import faces, mesh_faces, shells, solids, triangulation
 from ..progress import Progress
 from ..spec import MAX_CELLS, LatticeSpec, check_wall, make_spec
 from .bodies import Body, Distance, as_brep, missed_lattice, moved
@@ -297,7 +296,7 @@ def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, in
 
     spec = plan.spec
     L, tol = spec.cell_size, spec.tolerance
-    BRepMesh_IncrementalMesh(shape, 0.02 * L, False, 0.3, False)  # first: check_brep screens face areas on it
+    mesh_faces(shape, 0.02 * L, 0.3)  # first: check_brep screens face areas on it
     check = check_brep(shape)
     classifiers = [BRepClass3d_SolidClassifier(b) for b in boundaries]
     lattice_pts, cut_faces, cut_off = [], 0, 0
