@@ -72,7 +72,8 @@ def test_faces_are_sided_by_their_boxes():
     assert (face_sides(cube, sphere((0, 0, 0), 1.0), 0.01) == -1).all()  # corners at 0.87
     assert (face_sides(cube, sphere((5, 0, 0), 1.0), 0.01) == 1).all()
     assert (face_sides(cube, sphere((0, 0, 0), 0.6), 0.01) == 0).all()  # each face crosses r = 0.6
-    assert (face_sides(cube, sphere((0, 0, 0), 0.8), 0.2) == 0).all()  # inside only by less than the margin
+    # an octant of a face lies 0.388 inside r = 1 and reaches 0.354 (its half-diagonal) + the margin
+    assert (face_sides(cube, sphere((0, 0, 0), 1.0), 0.05) == 0).all()
 
 
 def test_an_unclear_piece_is_kept_or_dropped_so_that_its_edges_close():
@@ -87,12 +88,74 @@ def test_an_unclear_piece_is_kept_or_dropped_so_that_its_edges_close():
     assert isinstance(_by_neighbours(cube[:2], [cube[5]]), str)  # two edges want it kept, two dropped
 
 
+def _box(lo, hi):
+    return BRepPrimAPI_MakeBox(gp_Pnt(*lo), gp_Pnt(*hi)).Shape()
+
+
+def _box_distance(lo, hi):
+    """The exact signed distance of an axis-aligned box."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+
+    def distance(p):
+        q = np.abs(p - (lo + hi) / 2) - (hi - lo) / 2
+        return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
+
+    return distance
+
+
+@pytest.mark.parametrize("pores", [False, True])
+def test_boxes_split_to_their_common_and_difference(pores):
+    """A 'lattice' box [1, 3]^3 crossing a region box [0, 2]^3, its material the box itself:
+    the common is the cube [1, 2]^3 (volume 1, 6 faces), region - lattice is 8 - 1 = 7 (9 faces:
+    the region's three far faces, its three near ones cut to an L, the lattice's three inside
+    it), one valid solid."""
+    lattice, region = _box((1, 1, 1), (3, 3, 3)), _box((0, 0, 0), (2, 2, 2))
+    split = split_boolean(lattice, region, _box_distance((0, 0, 0), (2, 2, 2)), _box_distance((1, 1, 1), (3, 3, 3)),
+                          pores=pores, fuzzy=1e-6, tolerance=1e-3)
+    assert not isinstance(split, str), split
+    part, volumes = split
+    assert volumes == pytest.approx([7.0 if pores else 1.0], rel=1e-12)
+    assert occ_valid(part) and occ_free_edges(part) == 0 and len(list(faces(part))) == (9 if pores else 6)
+
+
+def test_a_pore_round_an_island_goes_to_occt():
+    """A hollow 'lattice' (a cube with a cubic cavity) wholly inside the region: its outer shell,
+    reversed as a pore's, is a cavity, which the split does not nest; it says so."""
+    from OCP.BRepAlgoAPI import BRepAlgoAPI_Cut
+
+    hollow = BRepAlgoAPI_Cut(_box((1, 1, 1), (4, 4, 4)), _box((2, 2, 2), (3, 3, 3))).Shape()
+    split = split_boolean(hollow, _box((0, 0, 0), (5, 5, 5)), _box_distance((0, 0, 0), (5, 5, 5)),
+                          lambda p: np.ones(len(p)), pores=True, fuzzy=1e-6, tolerance=1e-3)
+    assert split == "a shell is a cavity"
+
+
+def test_a_flipped_face_does_not_close_a_shell():
+    """Closed, but one face the wrong way round: each edge of it is used twice the same way."""
+    from tpms_cad.implant.split_cut import _shells
+
+    cube = list(faces(_box((0, 0, 0), (1, 1, 1))))
+    assert _shells(cube) == [list(range(6))]
+    assert _shells(cube[:5] + [cube[5].Reversed()]) is None
+
+
+def test_an_unclear_split_falls_back_to_occt(small_cylinder_lattice, monkeypatch):
+    """When the split is not clear, OCCT's boolean cuts the whole lattice and the reason is kept."""
+    from tpms_cad.progress import Progress
+
+    body, plan, placed = small_cylinder_lattice
+    monkeypatch.setattr(fill, "split_boolean", lambda *args, **kwargs: "the test's reason")
+    cut_part = fill._lattice_part(placed, body.shape, occ_volume(body.shape), 1e-4, body, 0.0, plan.spec,
+                                  plan.corner, Progress.quiet())
+    assert cut_part.route == "occt" and cut_part.unclear == "the test's reason" and cut_part.volumes is None
+    assert cut_part.share == pytest.approx(plan.spec.volume_fraction, abs=fill.FILL_FRACTION_ERROR)
+
+
 def test_a_body_without_an_exact_distance_is_cut_by_occt(small_cylinder_lattice):
     """A STEP or mesh body has no exact distance: the split is not tried, OCCT's boolean cuts."""
     body, plan, placed = small_cylinder_lattice
     from tpms_cad.progress import Progress
 
     step_like = bodies.Body(body.name, body.shape, body.inset)
-    *_, route, volumes, unclear = fill._lattice_part(placed, body.shape, occ_volume(body.shape), 1e-4, step_like, 0.0,
-                                            plan.spec, plan.corner, Progress.quiet())
-    assert route == "occt" and volumes is None and unclear is None
+    cut_part = fill._lattice_part(placed, body.shape, occ_volume(body.shape), 1e-4, step_like, 0.0, plan.spec,
+                                  plan.corner, Progress.quiet())
+    assert cut_part.route == "occt" and cut_part.volumes is None and cut_part.unclear is None

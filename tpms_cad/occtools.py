@@ -87,10 +87,11 @@ def run_boolean(op, arguments: list[TopoDS_Shape], tools: list[TopoDS_Shape], wh
 
 
 def mesh_faces(shape: TopoDS_Shape, deflection: float, angle: float) -> None:
-    """BRepMesh every face of shape (linear deflection, angular in radians), on several threads
-    when the command may use several cores: each face is meshed on its own, so the nodes are
-    the same either way (tested), and the fill's check meshed the D 10 mm gyroid cylinder in
-    2.8 s against 3.6 s."""
+    """BRepMesh every face of shape (linear deflection, angular in radians), on OCCT's threads
+    (all cores) unless the command is held to one worker (TPMS_CAD_WORKERS=1, a study's
+    worker). Each face is meshed on its own: the nodes and triangles came out the same on a
+    diamond cell (tests/test_verify.py) and on the D 10 mm gyroid cylinder's fill (188,996
+    nodes), which meshed in 2.8 s against 3.6 s."""
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
 
     from .brep.pool import worker_count

@@ -339,8 +339,10 @@ def _material_distance(spec: LatticeSpec, corner) -> Distance:
 
 
 def _region_distance(body: Body, skin: float) -> Distance | None:
-    """The exact signed distance of what the lattice is cut to (cut_region), if the body has one:
-    a built-in body's inset by t is {d <= -t}, so its distance is d + t."""
+    """The signed distance of what the lattice is cut to (cut_region), if the body has an exact
+    one: a built-in body's inset by t is {d <= -t}, so d + t has its sign everywhere, is exact
+    inside it and 1-Lipschitz (outside, near the inset's edges, it is less than the distance),
+    which is all split_cut's box test and fuzzy margin need."""
     if body.distance is None:
         return None
     return body.distance if not skin else (lambda p: body.distance(p) + skin)
@@ -358,17 +360,18 @@ class LatticePart(NamedTuple):
 
 
 def _lattice_part(placed, region, region_volume: float, fuzzy: float, body: Body, skin: float, spec: LatticeSpec,
-                  corner, progress: Progress) -> LatticePart:
+                  corner, progress: Progress, split_cut: bool = True) -> LatticePart:
     """The lattice's part in the body, or with a skin the pores.
 
     No skin: lattice ∩ body (region: the body). A skin: the pores, inset − lattice (region: the
     skin's inset), which the body is hollowed by afterwards (_hollowed); the share is known
     after this first boolean, so a placement that lost the lattice costs one boolean, not two.
     A body with an exact distance is cut by splitting only the faces that cross its surface
-    (split_cut); OCCT's boolean when that is not clear, or the body has no distance."""
+    (split_cut); OCCT's boolean when that is not clear, the body has no distance, or not split_cut."""
     what = "cutting the lattice out of the skin's inside" if skin else "cutting the lattice to the body"
-    progress.step(what + " (OCCT boolean)")
-    region_distance = _region_distance(body, skin)
+    region_distance = _region_distance(body, skin) if split_cut else None
+    progress.step(what + (" (OCCT's fuse of the faces that cross its surface)" if region_distance is not None else
+                          " (OCCT boolean)"))
     split = None if region_distance is None else split_boolean(
         placed, region, region_distance, _material_distance(spec, corner), pores=bool(skin), fuzzy=fuzzy,
         tolerance=spec.tolerance)
@@ -406,6 +409,12 @@ def _hollowed(body: Body, voided_volume: float, pores, region, t: float, fuzzy: 
             if BRepLib.OrientClosedSolid_s(solid) and abs(volume(solid) - voided_volume) <= 1e-6 * voided_volume:
                 return solid
     return cut(body.shape, pores, "hollowing the body by the pores", fuzzy)
+
+
+def _share_holds(cut_part: LatticePart, spec: LatticeSpec) -> bool:
+    """Whether the lattice's share of the region it fills is the target's (FILL_FRACTION_ERROR):
+    not, when a boolean lost part of the lattice."""
+    return abs(cut_part.share - spec.volume_fraction) <= FILL_FRACTION_ERROR and bool(solids(cut_part.part))
 
 
 def _surfaces_apart(a, b) -> float:
@@ -479,21 +488,28 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
         times["lattice"] = times.get("lattice", 0.0) + time.perf_counter() - t1
         t1 = time.perf_counter()
         fuzzy = FUZZY_SHARE * spec.tolerance
-        part, part_volume, share, route, part_volumes, unclear = _lattice_part(
-            moved(covering, corner), region, region_volume, fuzzy, body, t, spec, corner, progress)
+        cut_part = _lattice_part(moved(covering, corner), region, region_volume, fuzzy, body, t, spec, corner,
+                                 progress)
+        if cut_part.route == "split" and not _share_holds(cut_part, spec):
+            # closed and outward, yet the wrong share: not the split's to trust; OCCT's boolean on this placement
+            notes.append(f"the split cut gave a lattice share of {cut_part.share:.4f} (target "
+                         f"{spec.volume_fraction:.4f}), so OCCT's boolean cut the whole lattice")
+            cut_part = _lattice_part(moved(covering, corner), region, region_volume, fuzzy, body, t, spec, corner,
+                                     progress, split_cut=False)
         times["booleans"] = times.get("booleans", 0.0) + time.perf_counter() - t1
-        if abs(share - spec.volume_fraction) <= FILL_FRACTION_ERROR and solids(part):
+        if _share_holds(cut_part, spec):
             break
-        notes.append(f"OCCT's boolean gave a lattice share of {share:.4f} (target {spec.volume_fraction:.4f}) "
-                     f"with the lattice's corner at {tuple(round(c, 6) for c in corner)}")
+        notes.append(f"OCCT's boolean gave a lattice share of {cut_part.share:.4f} (target "
+                     f"{spec.volume_fraction:.4f}) with the lattice's corner at {tuple(round(c, 6) for c in corner)}")
     else:
         raise ValidationError(f"OCCT's booleans lost the lattice in every placement tried ({'; '.join(notes)}); "
                               + ("another --origin may avoid it, or STL output" if plan.origin_given else
                                  "STL output (-o part.stl) does not use them"))
     if attempt:
         notes[-1] += f"; the lattice was shifted to a corner at {tuple(round(c, 6) for c in corner)}"
-    if isinstance(unclear, str):
-        notes.append(f"the split cut was not clear ({unclear}), so OCCT's boolean cut the whole lattice")
+    if cut_part.unclear:
+        notes.append(f"the split cut was not clear ({cut_part.unclear}), so OCCT's boolean cut the whole lattice")
+    part, part_volume, route, part_volumes = cut_part.part, cut_part.volume, cut_part.route, cut_part.volumes
     result = part
     if t:
         t1 = time.perf_counter()

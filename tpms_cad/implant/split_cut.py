@@ -14,10 +14,12 @@ Fuse (BOPAlgo_Builder, the intersection the Common itself runs), and each split 
 where a point inside it lies: a lattice piece by the region's distance, a region piece by the
 lattice's field (inside the network's material or not). A split piece's edges are the General
 Fuse's, shared with its neighbours, and an unsplit edge is the lattice's own, so the kept faces
-close into shells without sewing. Anything unclear returns why, and the caller runs OCCT's
-boolean instead: the General Fuse reports an error, a piece's point lies within the fuzzy value of
-the region's surface or within the tolerance of a level set, an edge bounds one face or more than
-two, or a shell comes out inside out.
+close into shells without sewing. A piece whose point lies within the fuzzy value of the
+region's surface, or within twice the tolerance of a level surface, is decided by its edges
+instead (kept if that closes them). Anything unclear returns why, and the caller runs OCCT's
+boolean instead: the General Fuse reports an error, a piece has no point inside it or cannot be
+decided, nothing is kept, an edge of the kept faces bounds one face or more than two or is used
+twice the same way round, or a shell comes out inside out.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from OCP.Bnd import Bnd_Box
 from OCP.BRep import BRep_Builder
 from OCP.BRepBndLib import BRepBndLib
 from OCP.gp import gp_Pnt, gp_Pnt2d
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FORWARD, TopAbs_REVERSED
+from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 
 from ..analysis.verify import volume
@@ -106,7 +110,8 @@ def _by_neighbours(kept: list, unclear: list) -> list[bool] | str:
 
 def _shells(kept: list) -> list[list[int]] | None:
     """The kept faces grouped into connected shells by shared edges, in face order; None if an
-    edge bounds one face (a gap) or more than two (not a manifold)."""
+    edge bounds one face (a gap) or more than two (not a manifold), or its two faces use it the
+    same way round (one of them flipped: the shell's volume could still come out positive)."""
     index = _indexer(kept)
     parent = list(range(len(kept)))
 
@@ -122,6 +127,18 @@ def _shells(kept: list) -> list[list[int]] | None:
         if len(around) != 2:
             return None
         parent[find(index(around[0]))] = find(index(around[1]))
+    turns = np.zeros(amap.Extent() + 1, int)  # per edge: uses forward - uses reversed, 0 when consistent
+    for face in kept:
+        explorer = TopExp_Explorer(face, TopAbs_EDGE)
+        while explorer.More():
+            edge = explorer.Current()
+            orientation = edge.Orientation()
+            if orientation not in (TopAbs_FORWARD, TopAbs_REVERSED):
+                return None
+            turns[amap.FindIndex(edge)] += 1 if orientation == TopAbs_FORWARD else -1
+            explorer.Next()
+    if turns.any():
+        return None
     groups: dict[int, list[int]] = {}
     for i in range(len(kept)):
         groups.setdefault(find(i), []).append(i)
@@ -164,9 +181,9 @@ def split_boolean(lattice: TopoDS_Shape, region: TopoDS_Shape, region_distance: 
     d_l, d_r = region_distance(points_l), material_distance(points_r)
     # a lattice piece is kept inside the region; a region piece inside the material (common) or
     # outside it (pores); a piece whose point lies within the fuzzy value of the region's surface
-    # or the tolerance of a level surface (the lattice's faces are that close to it) is unclear
+    # or twice the tolerance of a level surface (the lattice's faces lie within half of it) is unclear
     lattice_keep = np.where(np.abs(d_l) > fuzzy, d_l < 0, -1)
-    region_keep = np.where(np.abs(d_r) > tolerance, (d_r > 0) == pores, -1)
+    region_keep = np.where(np.abs(d_r) > 2 * tolerance, (d_r > 0) == pores, -1)
     whole = [f.Reversed() if pores else f for f, s in zip(lattice_faces, sides) if s < 0]
     lattice_pieces = [p.Reversed() for p in lattice_pieces] if pores else lattice_pieces
     kept = whole + [p for p, k in zip(lattice_pieces, lattice_keep) if k == 1] + [
@@ -182,7 +199,7 @@ def split_boolean(lattice: TopoDS_Shape, region: TopoDS_Shape, region_distance: 
         return "nothing is kept"
     groups = _shells(kept)
     if groups is None:
-        return "the kept faces do not close: an edge bounds one face, or more than two"
+        return "the kept faces do not close: an edge bounds one face or more than two, or two the same way round"
     builder = BRep_Builder()
     result = TopoDS_Compound()
     builder.MakeCompound(result)
