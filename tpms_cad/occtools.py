@@ -8,12 +8,15 @@ from typing import Iterator
 
 import numpy as np
 from OCP.BRep import BRep_Tool
+from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.ShapeAnalysis import ShapeAnalysis_ShapeTolerance
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID
 from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
+
+from .brep.pool import several_workers
 
 
 def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
@@ -92,11 +95,7 @@ def mesh_faces(shape: TopoDS_Shape, deflection: float, angle: float) -> None:
     worker). Each face is meshed on its own: the nodes and triangles came out the same on a
     diamond cell (tests/test_verify.py) and on the D 10 mm gyroid cylinder's fill (188,996
     nodes), which meshed in 2.8 s against 3.6 s."""
-    from OCP.BRepMesh import BRepMesh_IncrementalMesh
-
-    from .brep.pool import worker_count
-
-    BRepMesh_IncrementalMesh(shape, deflection, False, angle, worker_count(1 << 30) > 1)
+    BRepMesh_IncrementalMesh(shape, deflection, False, angle, several_workers())
 
 
 def has_triangulation(face: TopoDS_Face) -> bool:

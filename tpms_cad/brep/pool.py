@@ -95,10 +95,16 @@ def ordered_map(task: Callable[[int], R], count: int) -> Iterator[R]:
         _task = None
 
 
+def several_workers() -> bool:
+    """Whether this process may work on two cores or more (TPMS_CAD_WORKERS, the cores it may
+    run on; not a daemon, fork available)."""
+    return worker_count(2 * MIN_ITEMS_PER_WORKER) > 1
+
+
 def _may_fork_beside() -> bool:
-    """Two cores or more, fork available, not a daemon, and no other thread in this process (a
-    fork copies only the calling thread: a lock another one held stays locked in the child)."""
-    return worker_count(2 * MIN_ITEMS_PER_WORKER) > 1 and threading.active_count() == 1
+    """Several workers, and no other thread in this process (a fork copies only the calling
+    thread: a lock another one held stays locked in the child)."""
+    return several_workers() and threading.active_count() == 1
 
 
 class Beside(Generic[R]):

@@ -24,11 +24,10 @@ from typing import Callable
 import numpy as np
 from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
-from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import GeomAbs_Cylinder, GeomAbs_Plane
 from OCP.TopoDS import TopoDS_Shape
 
-from ..occtools import faces, tight_box, triangles, triangulation, uv_nodes
+from ..occtools import faces, mesh_faces, tight_box, triangles, triangulation, uv_nodes
 from ..spec import LatticeSpec
 
 PLANE_CLEARANCE = 0.03  # x cell size: a face extreme this far from every box plane is clear
@@ -57,7 +56,7 @@ def surface_samples(shape: TopoDS_Shape, spacing: float, seed: int = 0) -> tuple
     # a copy, meshed afresh: the same samples whatever meshed the body before, and no fine
     # mesh left on the user's body
     shape = BRepBuilderAPI_Copy(shape, False, False).Shape()
-    BRepMesh_IncrementalMesh(shape, spacing / 10, False, 0.2, False)
+    mesh_faces(shape, spacing / 10, 0.2)
     rng = np.random.default_rng(seed)
     points, normals = [], []
     for face in faces(shape):

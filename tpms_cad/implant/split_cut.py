@@ -112,21 +112,17 @@ def _shells(kept: list) -> list[list[int]] | None:
     """The kept faces grouped into connected shells by shared edges, in face order; None if an
     edge bounds one face (a gap) or more than two (not a manifold), or its two faces use it the
     same way round (one of them flipped: the shell's volume could still come out positive)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     index = _indexer(kept)
-    parent = list(range(len(kept)))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
     amap = edge_face_map(as_compound(kept))
+    links = np.empty((amap.Extent(), 2), int)  # the two faces of each edge
     for e in range(1, amap.Extent() + 1):
         around = faces_of_edge(amap, e)
         if len(around) != 2:
             return None
-        parent[find(index(around[0]))] = find(index(around[1]))
+        links[e - 1] = index(around[0]), index(around[1])
     turns = np.zeros(amap.Extent() + 1, int)  # per edge: uses forward - uses reversed, 0 when consistent
     for face in kept:
         explorer = TopExp_Explorer(face, TopAbs_EDGE)
@@ -139,9 +135,11 @@ def _shells(kept: list) -> list[list[int]] | None:
             explorer.Next()
     if turns.any():
         return None
+    graph = coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(len(kept), len(kept)))
+    labels = connected_components(graph, directed=False)[1]
     groups: dict[int, list[int]] = {}
-    for i in range(len(kept)):
-        groups.setdefault(find(i), []).append(i)
+    for i, label in enumerate(labels.tolist()):
+        groups.setdefault(label, []).append(i)
     return sorted(groups.values(), key=lambda g: g[0])
 
 

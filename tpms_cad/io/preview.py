@@ -45,12 +45,11 @@ def render_png(mesh: trimesh.Trimesh, path: str, title: str = "", size_px: int =
 
 def shape_mesh(shape, deflection: float) -> trimesh.Trimesh:
     """The B-rep's own triangulation (OCC BRepMesh) as one mesh, faces outward, for rendering."""
-    from OCP.BRepMesh import BRepMesh_IncrementalMesh
     from OCP.TopAbs import TopAbs_REVERSED
 
-    from ..occtools import faces, triangles, triangulation
+    from ..occtools import faces, mesh_faces, triangles, triangulation
 
-    BRepMesh_IncrementalMesh(shape, deflection, False, 0.5, False)
+    mesh_faces(shape, deflection, 0.5)
     verts, tris, offset = [], [], 0
     for face in faces(shape):
         meshed = triangulation(face)
