@@ -25,10 +25,10 @@ GRID = [(t, p, n) for t in ("primitive", "gyroid", "diamond", "iwp") for p in (0
 # the default run: every cell of the grid and two lattices (the others of the grid are slow)
 FAST = [case for case in GRID if case[2] == 1] + [("gyroid", 0.7, 2)]
 SLOW = [case for case in GRID if case not in FAST] + [("iwp", 0.9, (2, 2, 1))]
-# builds whose first fit the independent check sends back (measured 2026-12-14): P 0.5's first
-# fit kept 0.4 of the tolerance by its own probes but the check found a face at 0.54 (> 0.5);
-# a lattice has its cell's fits
-REFITS = {("primitive", 0.5): 2}
+# builds whose first fit the independent check sends back, and how many fits they take (a
+# lattice has its cell's fits). None since 2026-12-15; before, P 0.5's first fit kept 0.4 of
+# the tolerance by its own probes but the check found a face at 0.54 (> 0.5)
+REFITS: dict[tuple[str, float], int] = {}
 
 
 def _check_case(name, porosity, cells, tmp_path, tolerance=None, first_fit=True):

@@ -10,7 +10,7 @@ matrices, so fits are measured in bulk before any OCC object is made.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.interpolate import BSpline, NdBSpline
@@ -19,10 +19,10 @@ from scipy.linalg import cho_factor, cho_solve
 DEGREE = 3
 
 
-def clamped_knots(lo: float, hi: float, poles: int) -> np.ndarray:
-    """Full knot vector (ends repeated DEGREE + 1 times) with uniform inner knots."""
-    inner = np.linspace(lo, hi, poles - DEGREE + 1)
-    return np.concatenate([[lo] * DEGREE, inner, [hi] * DEGREE])
+def clamped_knots(lo: float, hi: float, poles: int, degree: int = DEGREE) -> np.ndarray:
+    """Full knot vector (ends repeated degree + 1 times) with uniform inner knots."""
+    inner = np.linspace(lo, hi, poles - degree + 1)
+    return np.concatenate([[lo] * degree, inner, [hi] * degree])
 
 
 def greville(knots: np.ndarray) -> np.ndarray:
@@ -31,13 +31,13 @@ def greville(knots: np.ndarray) -> np.ndarray:
     return np.array([knots[i + 1: i + DEGREE + 1].mean() for i in range(count)])
 
 
-def design(knots: np.ndarray, x: np.ndarray) -> np.ndarray:
+def design(knots: np.ndarray, x: np.ndarray, degree: int = DEGREE) -> np.ndarray:
     """Dense basis matrix B[i, j] = N_j(x_i) (x clipped into the knot range): the spline whose
     coefficients are the identity, which is 5-8x faster than the sparse design_matrix for the
     small fits here (no sparse round trip; construct_fast skips the checks of a knot vector
     that clamped_knots made)."""
-    x = np.clip(np.asarray(x, dtype=float), knots[DEGREE], knots[-DEGREE - 1])
-    return BSpline.construct_fast(knots, np.eye(len(knots) - DEGREE - 1), DEGREE)(x)
+    x = np.clip(np.asarray(x, dtype=float), knots[degree], knots[-degree - 1])
+    return BSpline.construct_fast(knots, np.eye(len(knots) - degree - 1), degree)(x)
 
 
 def unique_knots(knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -48,14 +48,19 @@ def unique_knots(knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class SplineCurve:
-    """A cubic B-spline curve in any dimension: knots (full vector) and poles (n, d)."""
+    """A clamped B-spline curve in any dimension: knots (full vector) and poles (n, d); its
+    degree is read from the knots (the first knot is repeated degree + 1 times)."""
 
     knots: np.ndarray
     poles: np.ndarray
 
+    @property
+    def degree(self) -> int:
+        return len(self.knots) - len(self.poles) - 1
+
     def __call__(self, t: np.ndarray) -> np.ndarray:
         t = np.clip(t, self.knots[0], self.knots[-1])
-        return BSpline.construct_fast(self.knots, self.poles, DEGREE)(t)
+        return BSpline.construct_fast(self.knots, self.poles, self.degree)(t)
 
     def samples(self, per_span: int = 8) -> np.ndarray:
         """Parameters spread evenly over every knot span (for measuring the curve)."""
@@ -65,16 +70,19 @@ class SplineCurve:
 
 
 def fit_curve(points: np.ndarray, params: np.ndarray, poles: int | None = None,
-              knots: np.ndarray | None = None) -> SplineCurve:
-    """Least-squares cubic through points at params, with the first and last pole (and so the
-    curve's ends) exactly at the first and last point: shared vertices stay exact.
-    Either `poles` (uniform clamped knots) or a full knot vector `knots`."""
+              knots: np.ndarray | None = None, degree: int = DEGREE) -> SplineCurve:
+    """Least-squares B-spline through points at params, with the first and last pole (and so
+    the curve's ends) exactly at the first and last point: shared vertices stay exact.
+    Either `poles` and `degree` (uniform clamped knots) or a full knot vector `knots` (which
+    fixes the degree: its first knot's multiplicity less one)."""
     if knots is None:
         assert poles is not None
-        poles = max(DEGREE + 1, min(poles, len(points)))
-        knots = clamped_knots(float(params[0]), float(params[-1]), poles)
-    poles = len(knots) - DEGREE - 1
-    B = design(knots, params)
+        poles = max(degree + 1, min(poles, len(points)))
+        knots = clamped_knots(float(params[0]), float(params[-1]), poles, degree)
+    else:
+        degree = int(np.count_nonzero(knots == knots[0])) - 1
+    poles = len(knots) - degree - 1
+    B = design(knots, params, degree)
     ctrl = np.empty((poles, points.shape[1]))
     ctrl[0], ctrl[-1] = points[0], points[-1]
     rhs = points - np.outer(B[:, 0], ctrl[0]) - np.outer(B[:, -1], ctrl[-1])
@@ -115,23 +123,25 @@ def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return cho_solve(cho_factor(A.T @ A), A.T @ rhs)
 
 
-def _second_differences(n: int) -> np.ndarray:
-    return np.diff(np.eye(n), 2, axis=0)
+@lru_cache(maxsize=None)
+def _roughness(nu: int, nv: int) -> np.ndarray:
+    """Du'Du + Dv'Dv: the second-difference penalty's normal matrix on an (nu, nv) grid."""
+    Du = np.kron(np.diff(np.eye(nu), 2, axis=0), np.eye(nv))
+    Dv = np.kron(np.eye(nu), np.diff(np.eye(nv), 2, axis=0))
+    return Du.T @ Du + Dv.T @ Dv
 
 
-def fit_height(uv: np.ndarray, h: np.ndarray, lo: np.ndarray, hi: np.ndarray, poles: tuple[int, int],
-               smoothing: float = 1e-8) -> HeightSpline:
-    """Least squares of scattered heights, with a small second-difference penalty on the
-    coefficients (P-spline) so poles that no sample reaches continue the surface linearly
-    into the margin that the trimmed face never shows."""
-    nu, nv = poles
-    uk, vk = clamped_knots(lo[0], hi[0], nu), clamped_knots(lo[1], hi[1], nv)
-    Bu, Bv = design(uk, uv[:, 0]), design(vk, uv[:, 1])
-    A = (Bu[:, :, None] * Bv[:, None, :]).reshape(len(uv), nu * nv)
-    Du = np.kron(_second_differences(nu), np.eye(nv))
-    Dv = np.kron(np.eye(nu), _second_differences(nv))
-    weight = np.sqrt(smoothing * len(uv) / (nu * nv))
-    M = np.concatenate([A, weight * Du, weight * Dv])
-    rhs = np.concatenate([h, np.zeros(len(Du) + len(Dv))])
-    coef = _least_squares(M, rhs).reshape(nu, nv)
-    return HeightSpline(uk, vk, coef)
+def height_coef(Bu: np.ndarray, Bv: np.ndarray, h: np.ndarray, smoothing: float = 1e-8) -> np.ndarray:
+    """Least squares of scattered heights, given the samples' basis values along u and v
+    (design matrices), with a small second-difference penalty on the coefficients (P-spline)
+    so poles that no sample reaches continue the surface linearly into the margin that the
+    trimmed face never shows. Returns the (nu, nv) coefficients."""
+    nu, nv = Bu.shape[1], Bv.shape[1]
+    A = (Bu[:, :, None] * Bv[:, None, :]).reshape(len(h), nu * nv)
+    normal = A.T @ A + (smoothing * len(h) / (nu * nv)) * _roughness(nu, nv)
+    return cho_solve(cho_factor(normal), A.T @ h).reshape(nu, nv)
+
+
+def tensor_values(Bu: np.ndarray, coef: np.ndarray, Bv: np.ndarray) -> np.ndarray:
+    """h at points whose basis values along u and v are the rows of Bu and Bv."""
+    return np.sum((Bu @ coef) * Bv, axis=1)
