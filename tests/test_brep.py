@@ -173,7 +173,10 @@ def test_lattice_reuses_the_cell_and_caps_only_the_outside():
     caps1, caps2 = _plane_faces(one.shape.wrapped), _plane_faces(two.shape.wrapped)
     assert sum(caps2) == pytest.approx(4 * sum(caps1), rel=1e-9)  # caps on the outer boundary only
     assert len(caps2) == _regions_on_outer_faces(spec2)  # one cap per connected region, not per box
-    assert two.check.volume == pytest.approx(8 * one.check.volume, rel=1e-6)
+    # the same cell 8 times, but for the runs of curves on the caps (runs.py): a cell's run is
+    # one curve where the lattice's inner cell faces keep the pieces, each within the curve
+    # share of the level curve: 1.3e-6 of the volume here
+    assert two.check.volume == pytest.approx(8 * one.check.volume, rel=1e-5)
 
 
 def test_step_uncertainty_covers_every_edge(tmp_path):
@@ -400,10 +403,11 @@ def test_a_thick_gyroid_sheet_falls_back_to_eighth_boxes():
     assert result.volume_fraction == pytest.approx(0.7, abs=0.001)
 
 
-def _two_edge_vertices_in_one_plane(shape, L):
+def _two_edge_vertices_in_one_plane(shape, L, on_cell_planes=False):
     """Vertices where exactly two edges meet, both in one coordinate plane, off every cell
     boundary plane (the joins join.py makes; on a boundary plane the neighbour cell of a
-    lattice adds edges), counted on the OCC shape: (such vertices, edges)."""
+    lattice adds edges) or, with on_cell_planes, on one (the runs runs.py joins on the caps),
+    counted on the OCC shape: (such vertices, edges)."""
     import numpy as np
     from OCP.BRep import BRep_Tool
     from OCP.BRepAdaptor import BRepAdaptor_Curve
@@ -430,7 +434,7 @@ def _two_edge_vertices_in_one_plane(shape, L):
         if len(edges) != 2 or plane(edges[0]) is None or plane(edges[0]) != plane(edges[1]):
             continue
         p = BRep_Tool.Pnt_s(TopoDS.Vertex(amap.FindKey(i)))
-        if all(abs(v / L - round(v / L)) > 1e-9 for v in (p.X(), p.Y(), p.Z())):
+        if all(abs(v / L - round(v / L)) > 1e-9 for v in (p.X(), p.Y(), p.Z())) != on_cell_planes:
             joinable += 1
     emap = Map()
     TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_VERTEX, emap)
@@ -445,6 +449,20 @@ def test_curves_that_meet_only_each_other_are_one_edge():
     assert joinable == 0
     assert edges <= 640  # 900 before the joins
     assert result.check.valid and result.check.free_edges == 0
+
+
+@pytest.mark.parametrize("cells", [1, 2])
+def test_runs_of_curves_on_the_caps_are_one_edge(cells):
+    """A diamond 0.7 cell's caps met its charts at 52 vertices no other edge reached (585
+    edges); runs.py makes each run one edge, here all of them, and so it does on a lattice's
+    outer planes (where the neighbour cells' curves reach the roots of the inner cell faces)."""
+    spec, result = built("diamond", 0.7, cells)
+    joinable, edges = _two_edge_vertices_in_one_plane(result.occ, spec.cell_size, on_cell_planes=True)
+    assert joinable == 0
+    if cells == 1:
+        assert edges <= 540
+    assert result.check.valid and result.check.free_edges == 0
+    assert result.check.max_edge_tolerance <= spec.tolerance
 
 
 def test_fit_pool_workers_ignore_the_clis_sigterm_handler():

@@ -38,6 +38,7 @@ from ..progress import Progress
 from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
 from .pool import ordered_map
+from .runs import Run, edge_valence, find_runs, fit_run, shape_key
 from .topology import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
 
 Cell = tuple[int, int, int]
@@ -67,6 +68,7 @@ class TemplateFit:
     surfaces: list[ChartSurface]
     pcurves: dict[tuple, SplineCurve]  # (chart, curve key, offset) -> (u, v) curve
     edge_gap: dict[tuple, float]  # curve key -> largest curve-surface gap over its charts
+    curve_target: float = 0.0  # what each level curve keeps (runs on the caps are fitted to it)
 
 
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
@@ -97,7 +99,7 @@ def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
                 pcurves[(index, use.key, use.offset)] = pcurve
                 gap[use.key] = max(gap[use.key], distance)
             bar.update()
-    return TemplateFit(curves, surfaces, pcurves, gap)
+    return TemplateFit(curves, surfaces, pcurves, gap, curve_target)
 
 
 class LatticeBuilder:
@@ -116,9 +118,70 @@ class LatticeBuilder:
         self._pcurves = {key: occ_pcurve(p) for key, p in fit.pcurves.items()}
         self._loops = [oriented(sk, chart.loop, cs.w) for chart, cs in zip(sk.charts, fit.surfaces)]
         self.bb = BRep_Builder()
+        self.runs: list[Run] = []
+        self._run_of: dict[tuple, tuple[int, bool]] = {}  # (key, offset) of a piece -> (run, reversed)
+
+    def join_runs(self, cap_loops: list[list[Use]], cells: Cell) -> None:
+        """Find the runs of curves on the caps (runs.py) and fit each once per shape."""
+        sk, L = self.sk, self.L
+        chart_uses: dict[tuple, tuple[int, Cell]] = {}  # a boundary cell's curve edge -> its chart
+        for cell in np.ndindex(*cells):
+            if all(0 < c < n - 1 for c, n in zip(cell, cells)):
+                continue  # no edge of an inner cell reaches the lattice's outer planes
+            for index, loop in enumerate(self._loops):
+                for use in loop:
+                    off = tuple(a + b for a, b in zip(use.offset, cell))
+                    chart_uses[(use.key, off)] = (index, cell)
+        absolute = [Use(k[0][0], k[0], k[1], False) for k in chart_uses]
+        at = edge_valence(sk, absolute + [use for loop in cap_loops for use in loop])
+        fitted: dict[tuple, SplineCurve | None] = {}
+        found: dict[tuple, tuple[SplineCurve, float]] = {}
+        for run in find_runs(sk, cap_loops, at):
+            base, shape = shape_key(run)
+            if shape not in fitted:
+                budget = sum(len(self.fit.curves[u.key].poles) for u in run.pieces) - len(run.pieces) + 1
+                fitted[shape] = fit_run(sk, run, self.fit.curve_target, budget)
+                if fitted[shape] is not None:
+                    fitted[shape].poles -= np.array(base, dtype=float) * L  # kept relative to base
+            template = fitted[shape]
+            if template is None:
+                continue  # the pieces are leaner
+            run.curve = SplineCurve(template.knots, template.poles + np.array(base, dtype=float) * L)
+            owners = {chart_uses[(u.key, u.offset)] for u in run.pieces}
+            for index, cell in sorted(owners):
+                rel = tuple(a - b for a, b in zip(cell, base))
+                if (index, shape, rel) not in found:
+                    shift = -np.array(rel, dtype=float) * L
+                    found[(index, shape, rel)] = self.fit.surfaces[index].pcurves([(template, shift)])[0]
+                pcurve, gap = found[(index, shape, rel)]
+                run.pcurves[(index, cell)] = pcurve
+                run.gap = max(run.gap, gap)
+            for use in run.pieces:
+                self._run_of[(use.key, use.offset)] = (len(self.runs), use.reversed)
+            self.runs.append(run)
+
+    def _elements(self, loop: list[Use], cell: Cell) -> list[Use]:
+        """The loop's edges: its uses with absolute offsets, each run of pieces as one use
+        ("run", index) walked the way the loop walks its pieces."""
+        out: list[Use] = []
+        for use in loop:
+            off = tuple(a + b for a, b in zip(use.offset, cell))
+            found = self._run_of.get((use.key, off))
+            if found is None:
+                out.append(Use(use.kind, use.key, off, use.reversed))
+                continue
+            run = Use("run", ("run", found[0]), (0, 0, 0), use.reversed != found[1])
+            if not out or out[-1] != run:
+                out.append(run)
+        if len(out) > 1 and out[0] == out[-1] and out[0].kind == "run":
+            out.pop()  # the loop started inside a run
+        return out
 
     def edge_tolerance(self, use: Use) -> float:
-        gap = self.fit.edge_gap.get(use.key, 0.0) if use.kind == "curve" else 0.0
+        if use.kind == "run":
+            gap = self.runs[use.key[1]].gap
+        else:
+            gap = self.fit.edge_gap.get(use.key, 0.0) if use.kind == "curve" else 0.0
         return EDGE_TOLERANCE_MARGIN * gap + self.tol
 
     # -- topology -------------------------------------------------------------------------------
@@ -129,18 +192,24 @@ class LatticeBuilder:
             self._vertices[v] = got
         return got
 
-    def _edge(self, use: Use, cell: Cell) -> tuple[TopoDS_Edge, tuple]:
-        off = tuple(a + b for a, b in zip(use.offset, cell))
+    def _edge(self, use: Use) -> tuple[TopoDS_Edge, tuple]:
+        """The shared edge of a use with an absolute offset (made on first use)."""
+        off = use.offset
         key = (use.key, off)
         got = self._edges.get(key)
         if got is None:
-            shift = np.array(off, dtype=float) * self.L
-            el = self.sk.curves[use.key] if use.kind == "curve" else self.sk.segments[use.key]
-            v0, v1 = self._vertex(el.start.shifted(off)), self._vertex(el.end.shifted(off))
-            if use.kind == "curve":
-                mk = BRepBuilderAPI_MakeEdge(self._curves[use.key].Translated(gp_Vec(*map(float, shift))), v0, v1)
+            if use.kind == "run":
+                run = self.runs[use.key[1]]
+                v0, v1 = self._vertex(run.start), self._vertex(run.end)
+                mk = BRepBuilderAPI_MakeEdge(occ_curve(run.curve), v0, v1)
             else:
-                mk = BRepBuilderAPI_MakeEdge(v0, v1)
+                el = self.sk.curves[use.key] if use.kind == "curve" else self.sk.segments[use.key]
+                v0, v1 = self._vertex(el.start.shifted(off)), self._vertex(el.end.shifted(off))
+                if use.kind == "curve":
+                    shift = gp_Vec(*map(float, np.array(off, dtype=float) * self.L))
+                    mk = BRepBuilderAPI_MakeEdge(self._curves[use.key].Translated(shift), v0, v1)
+                else:
+                    mk = BRepBuilderAPI_MakeEdge(v0, v1)
             if not mk.IsDone():
                 raise ValidationError(f"edge construction failed for {use.key}")
             got = mk.Edge()
@@ -151,29 +220,34 @@ class LatticeBuilder:
             self._edges[key] = got
         return got, key
 
-    def _wire(self, loop: list[Use], cell: Cell) -> tuple[TopoDS_Wire, list[tuple]]:
-        """The loop's shared edges in walking order (BRep_Builder keeps them as they are)."""
+    def _wire(self, loop: list[Use]) -> tuple[TopoDS_Wire, list[tuple]]:
+        """The shared edges of a loop of absolute uses in walking order (BRep_Builder keeps
+        them as they are)."""
         wire = TopoDS_Wire()
         self.bb.MakeWire(wire)
         keys = []
         for use in loop:
-            edge, key = self._edge(use, cell)
+            edge, key = self._edge(use)
             self.bb.Add(wire, TopoDS.Edge(edge.Reversed()) if use.reversed else edge)
             keys.append(key)
         wire.Closed(True)
         return wire, keys
 
     def chart_face(self, index: int, cell: Cell) -> FaceRecord:
-        loop = self._loops[index]
-        wire, keys = self._wire(loop, cell)
+        loop = self._elements(self._loops[index], cell)
+        wire, keys = self._wire(loop)
         surf = self._surfaces[index].Translated(gp_Vec(*map(float, np.array(cell, dtype=float) * self.L)))
         # BRep_Builder, not MakeFace: MakeFace "checks inside" without pcurves and may flip the wire
         face = TopoDS_Face()
         self.bb.MakeFace(face, surf, self.tol)
         self.bb.Add(face, wire)
         for use in loop:
-            edge, _ = self._edge(use, cell)
-            self.bb.UpdateEdge(edge, self._pcurves[(index, use.key, use.offset)], face, self.edge_tolerance(use))
+            edge, _ = self._edge(use)
+            if use.kind == "run":
+                pcurve = occ_pcurve(self.runs[use.key[1]].pcurves[(index, cell)])
+            else:
+                pcurve = self._pcurves[(index, use.key, tuple(a - b for a, b in zip(use.offset, cell)))]
+            self.bb.UpdateEdge(edge, pcurve, face, self.edge_tolerance(use))
         return FaceRecord(face, keys, cell)
 
     def cap_face(self, outer: list[Use], holes: list[list[Use]], axis: int, side: int,
@@ -192,16 +266,19 @@ class LatticeBuilder:
         keys: list[tuple] = []
         frame = np.stack([xdir, ydir], axis=1)
         for loop, ccw in [(outer, True)] + [(h, False) for h in holes]:
-            loop = oriented(self.sk, loop, normal if ccw else -normal)
-            wire, k = self._wire(loop, (0, 0, 0))
+            loop = self._elements(oriented(self.sk, loop, normal if ccw else -normal), (0, 0, 0))
+            wire, k = self._wire(loop)
             self.bb.Add(face, wire)
             keys += k
             for use in loop:
-                edge, _ = self._edge(use, (0, 0, 0))
+                edge, _ = self._edge(use)
                 self.bb.UpdateEdge(edge, self._plane_pcurve(use, origin, frame), face, self.edge_tolerance(use))
         return FaceRecord(face, keys)
 
     def _plane_pcurve(self, use: Use, origin: np.ndarray, frame: np.ndarray):
+        if use.kind == "run":
+            c = self.runs[use.key[1]].curve
+            return occ_pcurve(SplineCurve(c.knots, (c.poles - origin) @ frame))
         shift = np.array(use.offset, dtype=float) * self.L
         if use.kind == "curve":
             c = self.fit.curves[use.key]
@@ -276,18 +353,21 @@ def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell, keep_fragm
     progress = progress or Progress.quiet()
     builder = LatticeBuilder(sk, fit)
     asm = Assembly()
+    caps = []
+    for axis in range(3):
+        for side in (0, 1):
+            nodes = [0, 0, 0]
+            nodes[axis] = 0 if side == 0 else cells[axis]
+            caps += [(outer, holes, axis, side, tuple(nodes)) for outer, holes in outer_face_regions(sk, cells, axis, side)]
+    builder.join_runs([loop for outer, holes, *_ in caps for loop in [outer] + holes], cells)
     cell_list = list(np.ndindex(*cells))
     with progress.bar("building faces", total=len(cell_list)) as bar:
         for cell in cell_list:
             for i in range(len(sk.charts)):
                 asm.faces.append(builder.chart_face(i, cell))
             bar.update()
-    for axis in range(3):
-        for side in (0, 1):
-            nodes = [0, 0, 0]
-            nodes[axis] = 0 if side == 0 else cells[axis]
-            for outer, holes in outer_face_regions(sk, cells, axis, side):
-                asm.faces.append(builder.cap_face(outer, holes, axis, side, tuple(nodes)))
+    for cap in caps:
+        asm.faces.append(builder.cap_face(*cap))
     _make_solids(asm, keep_fragments, fragment_fraction * sk.spec.volume_fraction * sk.spec.box_volume)
     return asm
 

@@ -6,14 +6,13 @@ I-WP cell at porosity 0.7 has 314 such vertices among 732). Both curves bound th
 faces, so they are one edge: their points are joined into one curve (fitted as one spline)
 and every loop uses it once. Only curves of one plane inside one cell are joined (the box
 edge between them is not on a cell boundary), so a lattice cut at its cells never cuts a
-joined curve, and caps, which are made per box face and laid out per cell, keep their pieces.
+joined curve, and caps, which are made per box face and laid out per cell, keep their pieces
+here (runs.py joins the runs a lattice's outer planes leave, when the lattice is assembled).
 """
 
 from __future__ import annotations
 
-import numpy as np
-
-from .topology import CellSkeleton, Curve, Use, VertexRef, other_axes
+from .topology import CellSkeleton, Curve, Use, VertexRef, end_to_end, other_axes
 
 VertexClass = tuple  # (level, edge, root): a vertex up to its cell offset
 
@@ -109,14 +108,11 @@ def join_curves(sk: CellSkeleton) -> None:
         replaced = [_replace_run(loop, chain, key) for loop in loops]
         if any(r is None for r in replaced):
             continue
-        pieces = []
-        for k, rev in chain:
-            pts = sk.curves[k].points
-            pieces.append((pts[::-1] if rev else pts)[(1 if pieces else 0):])
+        pieces = [sk.curves[k].points[::-1] if rev else sk.curves[k].points for k, rev in chain]
         first, last = sk.curves[chain[0][0]], sk.curves[chain[-1][0]]
         start = first.end if chain[0][1] else first.start
         end = last.start if chain[-1][1] else last.end
-        joined = Curve(first.level, first.face, first.index, start, end, np.concatenate(pieces))
+        joined = Curve(first.level, first.face, first.index, start, end, end_to_end(pieces))
         for chart, loop in zip(sk.charts, replaced):
             chart.loop = loop  # type: ignore[assignment]
         for loops_on_face in sk.caps.values():

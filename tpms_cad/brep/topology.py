@@ -242,6 +242,11 @@ def loop_points(sk: CellSkeleton, loop: list[Use]) -> np.ndarray:
     return np.concatenate(parts)
 
 
+def end_to_end(parts: list[np.ndarray]) -> np.ndarray:
+    """Point runs that each start where the one before ends, as one run (each joint once)."""
+    return np.concatenate([parts[0]] + [p[1:] for p in parts[1:]])
+
+
 def corner_ref(node: list[int], m: int) -> VertexRef:
     off = tuple(v // m for v in node)
     return VertexRef(-1, ("node",) + tuple(v % m for v in node), -1, off)  # type: ignore[arg-type]
