@@ -132,7 +132,7 @@ def test_generated_code_matches_sympy(name):
     from tpms_cad.field.surfaces import lambdified
 
     expression = get_surface(name).expression
-    for kind in ("value", "gradient", "dz", "hessian"):
+    for kind in ("value", "gradient", "value_gradient", "dz", "hessian"):
         assert (expression, kind) in FUNCTIONS, "run scripts/make_surface_code.py"
         fast = _as_array(FUNCTIONS[(expression, kind)](*PTS.T))
         exact = _as_array(lambdified(expression, kind, generated=False)(*PTS.T))

@@ -39,7 +39,7 @@ from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
 from .pool import ordered_map
 from .runs import Run, edge_valence, find_runs, fit_run, shape_key
-from .topology import CellSkeleton, Use, VertexRef, loop_points, loops_of, other_axes, root_point
+from .topology import CellSkeleton, Offset, Use, VertexRef, loop_points, loops_of, other_axes, root_point
 
 Cell = tuple[int, int, int]
 EDGE_TOLERANCE_MARGIN = 1.25  # edge tolerance = margin x the largest gap measured along it
@@ -134,31 +134,43 @@ class LatticeBuilder:
                     chart_uses[(use.key, off)] = (index, cell)
         absolute = [Use(k[0][0], k[0], k[1], False) for k in chart_uses]
         at = edge_valence(sk, absolute + [use for loop in cap_loops for use in loop])
-        fitted: dict[tuple, SplineCurve | None] = {}
-        found: dict[tuple, tuple[SplineCurve, float]] = {}
+        copies: dict[tuple, list[Run]] = {}  # runs by shape (translated copies)
         for run in find_runs(sk, cap_loops, at):
-            base, shape = shape_key(run)
-            if shape not in fitted:
-                budget = sum(len(self.fit.curves[u.key].poles) for u in run.pieces) - len(run.pieces) + 1
-                fitted[shape] = fit_run(sk, run, self.fit.curve_target, budget)
-                if fitted[shape] is not None:
-                    fitted[shape].poles -= np.array(base, dtype=float) * L  # kept relative to base
-            template = fitted[shape]
-            if template is None:
+            copies.setdefault(shape_key(run)[1], []).append(run)
+        shapes = list(copies)
+
+        def owners(run: Run) -> list[tuple[int, Cell, Offset]]:
+            """(chart, cell, cell relative to the run's first piece) of the charts along it."""
+            base = run.pieces[0].offset
+            found = {chart_uses[(u.key, u.offset)] for u in run.pieces}
+            return [(i, cell, tuple(a - b for a, b in zip(cell, base))) for i, cell in sorted(found)]
+
+        def fit_shape(k: int) -> tuple[SplineCurve, dict] | None:
+            """The shape's curve (relative to its first piece's cell) and its pcurve and gap on
+            each chart that any of its copies borders; None if the pieces are leaner."""
+            first = copies[shapes[k]][0]
+            budget = sum(len(self.fit.curves[u.key].poles) for u in first.pieces) - len(first.pieces) + 1
+            curve = fit_run(sk, first, self.fit.curve_target, budget)
+            if curve is None:
+                return None
+            template = SplineCurve(curve.knots, curve.poles - np.array(first.pieces[0].offset, dtype=float) * L)
+            wanted = sorted({(i, rel) for run in copies[shapes[k]] for i, _, rel in owners(run)})
+            return template, {(i, rel): self.fit.surfaces[i].pcurves([(template, -np.array(rel, dtype=float) * L)])[0]
+                              for i, rel in wanted}
+
+        for shape, fitted in zip(shapes, ordered_map(fit_shape, len(shapes))):
+            if fitted is None:
                 continue  # the pieces are leaner
-            run.curve = SplineCurve(template.knots, template.poles + np.array(base, dtype=float) * L)
-            owners = {chart_uses[(u.key, u.offset)] for u in run.pieces}
-            for index, cell in sorted(owners):
-                rel = tuple(a - b for a, b in zip(cell, base))
-                if (index, shape, rel) not in found:
-                    shift = -np.array(rel, dtype=float) * L
-                    found[(index, shape, rel)] = self.fit.surfaces[index].pcurves([(template, shift)])[0]
-                pcurve, gap = found[(index, shape, rel)]
-                run.pcurves[(index, cell)] = pcurve
-                run.gap = max(run.gap, gap)
-            for use in run.pieces:
-                self._run_of[(use.key, use.offset)] = (len(self.runs), use.reversed)
-            self.runs.append(run)
+            template, on_charts = fitted
+            for run in copies[shape]:
+                run.curve = SplineCurve(template.knots, template.poles + np.array(run.pieces[0].offset, dtype=float) * L)
+                for i, cell, rel in owners(run):
+                    pcurve, gap = on_charts[(i, rel)]
+                    run.pcurves[(i, cell)] = pcurve
+                    run.gap = max(run.gap, gap)
+                for use in run.pieces:
+                    self._run_of[(use.key, use.offset)] = (len(self.runs), use.reversed)
+                self.runs.append(run)
 
     def _elements(self, loop: list[Use], cell: Cell) -> list[Use]:
         """The loop's edges: its uses with absolute offsets, each run of pieces as one use

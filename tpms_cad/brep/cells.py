@@ -121,8 +121,8 @@ def find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
     def along_edges(t: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = base[index].copy()
         p[np.arange(len(index)), axis[index]] = t
-        grad = surf.field_gradient(p, L)
-        return surf.field(p, L) - level[index], grad[np.arange(len(index)), axis[index]]
+        f, grad = surf.field_and_gradient(p, L)
+        return f - level[index], grad[np.arange(len(index)), axis[index]]
 
     roots = bracketed_roots(along_edges, lo, lo + delta, [b[3] for b in brackets], [b[4] for b in brackets],
                             xtol=1e-14 * L)

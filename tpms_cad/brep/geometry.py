@@ -44,10 +44,9 @@ def chord_parameters(points: np.ndarray) -> np.ndarray:
 def curve_distance(sk: CellSkeleton, curve: Curve, fitted: SplineCurve) -> float:
     """Largest first-order distance |F - s| / |grad F in the face plane| along the fitted curve."""
     surf, L = sk.spec.surface, sk.spec.cell_size
-    pts = fitted(fitted.samples(8))
-    g = surf.field_gradient(pts, L)
+    f, g = surf.field_and_gradient(fitted(fitted.samples(8)), L)
     g[:, curve.face[0]] = 0.0
-    f = surf.field(pts, L) - sk.levels[curve.level]
+    f = f - sk.levels[curve.level]
     return float(np.max(np.abs(f) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)))
 
 
@@ -195,16 +194,14 @@ def _newton_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndar
     surf, L = sk.spec.surface, sk.spec.cell_size
     t = t0.copy()
     for _ in range(iterations):
-        p = base + t[..., None] * w
-        f = surf.field(p, L) - level
-        fw = surf.field_gradient(p, L) @ w
+        f, g = surf.field_and_gradient(base + t[..., None] * w, L)
+        f, fw = f - level, g @ w
         step = np.divide(f, fw, out=np.zeros_like(f), where=np.abs(fw) > 1e-12)
         t = np.clip(t - np.clip(step, -0.5 * reach, 0.5 * reach), t0 - reach, t0 + reach)
         if not len(step) or np.max(np.abs(step)) < 1e-14 * L:
             break
-    p = base + t[..., None] * w
-    g = np.linalg.norm(surf.field_gradient(p, L), axis=-1)
-    ok = np.abs(surf.field(p, L) - level) <= 1e-10 * np.maximum(g, 1e-300) * L
+    f, g = surf.field_and_gradient(base + t[..., None] * w, L)
+    ok = np.abs(f - level) <= 1e-10 * np.maximum(np.linalg.norm(g, axis=-1), 1e-300) * L
     return t, ok
 
 
@@ -241,8 +238,8 @@ class _GridFits:
         gap = float(np.max(np.abs(tensor_values(Bu[:n], coef, Bv[:n]) - d.h[:n])))
         surf, L = self.sk.spec.surface, self.sk.spec.cell_size
         on = cs.points_from(d.probe, tensor_values(Pu, coef, Pv))
-        g = np.linalg.norm(surf.field_gradient(on, L), axis=1)
-        dist = np.abs(surf.field(on, L) - self.sk.levels[self.chart.level]) / np.maximum(g, 1e-300)
+        f, g = surf.field_and_gradient(on, L)
+        dist = np.abs(f - self.sk.levels[self.chart.level]) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
         cs.error = max(gap, float(dist.max()))
         return cs
 

@@ -28,8 +28,8 @@ def project_onto_levels(surface: Surface, cell_size: float, points: np.ndarray, 
     """
     p = np.array(points, dtype=float)
     for _ in range(iterations):
-        f = surface.field(p, cell_size) - levels
-        g = surface.field_gradient(p, cell_size)
+        f, g = surface.field_and_gradient(p, cell_size)
+        f = f - levels
         if keep is not None:
             g = np.where(keep, g, 0.0)
         g2 = np.einsum("ij,ij->i", g, g)

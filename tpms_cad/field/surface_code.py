@@ -11,6 +11,9 @@ def primitive_value(X, Y, Z):
 def primitive_gradient(X, Y, Z):
     return [-sin(X), -sin(Y), -sin(Z)]
 
+def primitive_value_gradient(X, Y, Z):
+    return [cos(X) + cos(Y) + cos(Z), -sin(X), -sin(Y), -sin(Z)]
+
 def primitive_dz(X, Y, Z):
     return -sin(Z)
 
@@ -28,6 +31,15 @@ def gyroid_gradient(X, Y, Z):
     x4 = sin(Y)
     x5 = cos(Z)
     return [-x0*x1 + x2*x3, -x0*x4 + x3*x5, -x1*x4 + x2*x5]
+
+def gyroid_value_gradient(X, Y, Z):
+    x0 = sin(X)
+    x1 = cos(Y)
+    x2 = sin(Y)
+    x3 = cos(Z)
+    x4 = sin(Z)
+    x5 = cos(X)
+    return [x0*x1 + x2*x3 + x4*x5, -x0*x4 + x1*x5, -x0*x2 + x1*x3, -x2*x4 + x3*x5]
 
 def gyroid_dz(X, Y, Z):
     return -sin(Y)*sin(Z) + cos(X)*cos(Z)
@@ -49,6 +61,18 @@ def diamond_gradient(X, Y, Z):
     x7 = x5*x6
     return [-x0*x3 - x4*x7, -x0*x7 - x3*x4, -x0*x2*x6 - x1*x4*x5]
 
+def diamond_value_gradient(X, Y, Z):
+    x0 = sin(X)
+    x1 = sin(Y)
+    x2 = sin(Z)
+    x3 = x1*x2
+    x4 = cos(X)
+    x5 = cos(Y)
+    x6 = cos(Z)
+    x7 = x2*x5
+    x8 = x1*x6
+    return [-x0*x3 + x4*x5*x6, -x0*x5*x6 - x3*x4, -x0*x7 - x4*x8, -x0*x8 - x4*x7]
+
 def diamond_dz(X, Y, Z):
     return -sin(X)*sin(Y)*cos(Z) - sin(Z)*cos(X)*cos(Y)
 
@@ -69,6 +93,20 @@ def iwp_gradient(X, Y, Z):
     x4 = 2*sin(Y)
     x5 = 2*sin(Z)
     return [-x0*x1 - x1*x2 + 2*sin(2*X), -x2*x4 - x3*x4 + 2*sin(2*Y), -x0*x5 - x3*x5 + 2*sin(2*Z)]
+
+def iwp_value_gradient(X, Y, Z):
+    x0 = cos(Y)
+    x1 = 2*cos(X)
+    x2 = cos(Z)
+    x3 = 2*x0
+    x4 = 2*X
+    x5 = 2*Y
+    x6 = 2*Z
+    x7 = sin(X)
+    x8 = 2*x2
+    x9 = sin(Y)
+    x10 = sin(Z)
+    return [x0*x1 + x1*x2 + x2*x3 - cos(x4) - cos(x5) - cos(x6), -x3*x7 - x7*x8 + 2*sin(x4), -x1*x9 - x8*x9 + 2*sin(x5), -x1*x10 - x10*x3 + 2*sin(x6)]
 
 def iwp_dz(X, Y, Z):
     x0 = 2*sin(Z)
@@ -97,6 +135,22 @@ def frd_gradient(X, Y, Z):
     x10 = 2*sin(x2)
     x11 = 2*sin(x6)
     return [-x0*x1*sin(X) + x3*x5 + x5*x7, -x1*x8*sin(Y) + x10*x7 + x10*x9, -4*x0*x8*sin(Z) + x11*x3 + x11*x9]
+
+def frd_value_gradient(X, Y, Z):
+    x0 = cos(X)
+    x1 = cos(Y)
+    x2 = cos(Z)
+    x3 = 2*X
+    x4 = cos(x3)
+    x5 = 2*Y
+    x6 = cos(x5)
+    x7 = 2*Z
+    x8 = cos(x7)
+    x9 = 2*sin(x3)
+    x10 = 4*x0
+    x11 = 2*sin(x5)
+    x12 = 2*sin(x7)
+    return [4*x0*x1*x2 - x4*x6 - x4*x8 - x6*x8, -4*x1*x2*sin(X) + x6*x9 + x8*x9, -x10*x2*sin(Y) + x11*x4 + x11*x8, -x1*x10*sin(Z) + x12*x4 + x12*x6]
 
 def frd_dz(X, Y, Z):
     x0 = 2*sin(2*Z)
@@ -137,6 +191,34 @@ def lidinoid_gradient(X, Y, Z):
     x19 = 1.0*x7
     return [x1*x4 - x10*x7*x8 + x11*x12*x14 + 1.0*x15*x16*x17 + x4*x6, 1.0*x1*x12*x8 - x10*x15*x3 + x14*x16*x7 + x17*x18 + x18*x6, x1*x19 - 0.5*x11*x15*x8 + 0.5*x12*x16*x3 + 1.0*x13*x6*x9 + x17*x19]
 
+def lidinoid_value_gradient(X, Y, Z):
+    x0 = 2*Y
+    x1 = cos(x0)
+    x2 = 2*X
+    x3 = cos(x2)
+    x4 = 0.5*x3
+    x5 = 2*Z
+    x6 = cos(x5)
+    x7 = sin(x0)
+    x8 = cos(Z)
+    x9 = x7*x8
+    x10 = sin(X)
+    x11 = 0.5*x10
+    x12 = cos(Y)
+    x13 = sin(Z)
+    x14 = x12*x13
+    x15 = sin(x2)
+    x16 = 0.5*x15
+    x17 = cos(X)
+    x18 = 0.5*x17
+    x19 = sin(x5)
+    x20 = sin(Y)
+    x21 = x19*x20
+    x22 = 1.0*x15
+    x23 = 1.0*x7
+    x24 = 1.0*x19
+    return [-x1*x4 - 0.5*x1*x6 + x11*x9 + x14*x16 + x18*x21 - x4*x6 + 0.15, x1*x22 - x11*x21 + 1.0*x14*x3 + x18*x9 + x22*x6, 1.0*x1*x10*x8 + x12*x18*x19 - x13*x16*x20 + x23*x3 + x23*x6, x1*x24 - x11*x13*x7 + x12*x16*x8 + 1.0*x17*x20*x6 + x24*x3]
+
 def lidinoid_dz(X, Y, Z):
     x0 = 2*X
     x1 = 2*Z
@@ -150,26 +232,32 @@ def lidinoid_hessian(X, Y, Z):
 FUNCTIONS = {
     ('cos(X) + cos(Y) + cos(Z)', 'value'): primitive_value,
     ('cos(X) + cos(Y) + cos(Z)', 'gradient'): primitive_gradient,
+    ('cos(X) + cos(Y) + cos(Z)', 'value_gradient'): primitive_value_gradient,
     ('cos(X) + cos(Y) + cos(Z)', 'dz'): primitive_dz,
     ('cos(X) + cos(Y) + cos(Z)', 'hessian'): primitive_hessian,
     ('sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)', 'value'): gyroid_value,
     ('sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)', 'gradient'): gyroid_gradient,
+    ('sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)', 'value_gradient'): gyroid_value_gradient,
     ('sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)', 'dz'): gyroid_dz,
     ('sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)', 'hessian'): gyroid_hessian,
     ('cos(X)*cos(Y)*cos(Z) - sin(X)*sin(Y)*sin(Z)', 'value'): diamond_value,
     ('cos(X)*cos(Y)*cos(Z) - sin(X)*sin(Y)*sin(Z)', 'gradient'): diamond_gradient,
+    ('cos(X)*cos(Y)*cos(Z) - sin(X)*sin(Y)*sin(Z)', 'value_gradient'): diamond_value_gradient,
     ('cos(X)*cos(Y)*cos(Z) - sin(X)*sin(Y)*sin(Z)', 'dz'): diamond_dz,
     ('cos(X)*cos(Y)*cos(Z) - sin(X)*sin(Y)*sin(Z)', 'hessian'): diamond_hessian,
     ('2*(cos(X)*cos(Y) + cos(Y)*cos(Z) + cos(Z)*cos(X)) - (cos(2*X) + cos(2*Y) + cos(2*Z))', 'value'): iwp_value,
     ('2*(cos(X)*cos(Y) + cos(Y)*cos(Z) + cos(Z)*cos(X)) - (cos(2*X) + cos(2*Y) + cos(2*Z))', 'gradient'): iwp_gradient,
+    ('2*(cos(X)*cos(Y) + cos(Y)*cos(Z) + cos(Z)*cos(X)) - (cos(2*X) + cos(2*Y) + cos(2*Z))', 'value_gradient'): iwp_value_gradient,
     ('2*(cos(X)*cos(Y) + cos(Y)*cos(Z) + cos(Z)*cos(X)) - (cos(2*X) + cos(2*Y) + cos(2*Z))', 'dz'): iwp_dz,
     ('2*(cos(X)*cos(Y) + cos(Y)*cos(Z) + cos(Z)*cos(X)) - (cos(2*X) + cos(2*Y) + cos(2*Z))', 'hessian'): iwp_hessian,
     ('4*cos(X)*cos(Y)*cos(Z) - (cos(2*X)*cos(2*Y) + cos(2*X)*cos(2*Z) + cos(2*Y)*cos(2*Z))', 'value'): frd_value,
     ('4*cos(X)*cos(Y)*cos(Z) - (cos(2*X)*cos(2*Y) + cos(2*X)*cos(2*Z) + cos(2*Y)*cos(2*Z))', 'gradient'): frd_gradient,
+    ('4*cos(X)*cos(Y)*cos(Z) - (cos(2*X)*cos(2*Y) + cos(2*X)*cos(2*Z) + cos(2*Y)*cos(2*Z))', 'value_gradient'): frd_value_gradient,
     ('4*cos(X)*cos(Y)*cos(Z) - (cos(2*X)*cos(2*Y) + cos(2*X)*cos(2*Z) + cos(2*Y)*cos(2*Z))', 'dz'): frd_dz,
     ('4*cos(X)*cos(Y)*cos(Z) - (cos(2*X)*cos(2*Y) + cos(2*X)*cos(2*Z) + cos(2*Y)*cos(2*Z))', 'hessian'): frd_hessian,
     ('0.5*(sin(2*X)*cos(Y)*sin(Z) + sin(2*Y)*cos(Z)*sin(X) + sin(2*Z)*cos(X)*sin(Y)) - 0.5*(cos(2*X)*cos(2*Y) + cos(2*Y)*cos(2*Z) + cos(2*Z)*cos(2*X)) + 0.15', 'value'): lidinoid_value,
     ('0.5*(sin(2*X)*cos(Y)*sin(Z) + sin(2*Y)*cos(Z)*sin(X) + sin(2*Z)*cos(X)*sin(Y)) - 0.5*(cos(2*X)*cos(2*Y) + cos(2*Y)*cos(2*Z) + cos(2*Z)*cos(2*X)) + 0.15', 'gradient'): lidinoid_gradient,
+    ('0.5*(sin(2*X)*cos(Y)*sin(Z) + sin(2*Y)*cos(Z)*sin(X) + sin(2*Z)*cos(X)*sin(Y)) - 0.5*(cos(2*X)*cos(2*Y) + cos(2*Y)*cos(2*Z) + cos(2*Z)*cos(2*X)) + 0.15', 'value_gradient'): lidinoid_value_gradient,
     ('0.5*(sin(2*X)*cos(Y)*sin(Z) + sin(2*Y)*cos(Z)*sin(X) + sin(2*Z)*cos(X)*sin(Y)) - 0.5*(cos(2*X)*cos(2*Y) + cos(2*Y)*cos(2*Z) + cos(2*Z)*cos(2*X)) + 0.15', 'dz'): lidinoid_dz,
     ('0.5*(sin(2*X)*cos(Y)*sin(Z) + sin(2*Y)*cos(Z)*sin(X) + sin(2*Z)*cos(X)*sin(Y)) - 0.5*(cos(2*X)*cos(2*Y) + cos(2*Y)*cos(2*Z) + cos(2*Z)*cos(2*X)) + 0.15', 'hessian'): lidinoid_hessian,
 }

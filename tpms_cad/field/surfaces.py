@@ -37,7 +37,8 @@ _BUILTIN = [
 
 
 def lambdified(expression: str, kind: str, generated: bool = True) -> Callable:
-    """F ("value"), its gradient, dF/dZ ("dz") or Hessian as a vectorised numpy function of
+    """F ("value"), its gradient, both ("value_gradient"), dF/dZ ("dz") or Hessian as a
+    vectorised numpy function of
     (X, Y, Z). Built-in expressions come from surface_code.py (generated from these same
     expressions), others from sympy: sympy costs ~0.35 s to import, so only custom
     equations pay for it."""
@@ -54,6 +55,8 @@ def lambdified(expression: str, kind: str, generated: bool = True) -> Callable:
         out = F
     elif kind == "gradient":
         out = [sp.diff(F, s) for s in PHASE_SYMBOLS]
+    elif kind == "value_gradient":  # one pass: the terms F and its gradient share (half the work)
+        out = [F] + [sp.diff(F, s) for s in PHASE_SYMBOLS]
     elif kind == "dz":
         out = sp.diff(F, PHASE_SYMBOLS[2])
     elif kind == "hessian":
@@ -95,6 +98,10 @@ class Surface:
         return lambdified(self.expression, "gradient")
 
     @cached_property
+    def _value_gradient_fn(self) -> Callable:
+        return lambdified(self.expression, "value_gradient")
+
+    @cached_property
     def _dz_fn(self) -> Callable:
         return lambdified(self.expression, "dz")
 
@@ -119,6 +126,11 @@ class Surface:
         """dF/d(X, Y, Z), stacked on the last axis."""
         return np.stack([_full(p, X, Y, Z) for p in self._gradient_fn(X, Y, Z)], axis=-1)
 
+    def value_and_gradient(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """F and dF/d(X, Y, Z) in one evaluation (they share their sines and cosines)."""
+        parts = self._value_gradient_fn(X, Y, Z)
+        return _full(parts[0], X, Y, Z), np.stack([_full(p, X, Y, Z) for p in parts[1:]], axis=-1)
+
     def gradient_z(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """dF/dZ alone: the volume-fraction line integral along Z needs only this component."""
         return _full(self._dz_fn(X, Y, Z), X, Y, Z)
@@ -139,6 +151,13 @@ class Surface:
         k = TWO_PI / cell_size
         p = np.asarray(points, dtype=float) * k
         return self.gradient(p[..., 0], p[..., 1], p[..., 2]) * k
+
+    def field_and_gradient(self, points: np.ndarray, cell_size: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """field and field_gradient at the same points, in one evaluation."""
+        k = TWO_PI / cell_size
+        p = np.asarray(points, dtype=float) * k
+        f, g = self.value_and_gradient(p[..., 0], p[..., 1], p[..., 2])
+        return f, g * k
 
 
 BUILTIN_SURFACES: dict[str, Surface] = {
