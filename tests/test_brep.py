@@ -176,7 +176,7 @@ def test_lattice_reuses_the_cell_and_caps_only_the_outside():
     # the same cell 8 times, but for the runs of curves on the caps (runs.py): a cell's run is
     # one curve where the lattice's inner cell faces keep the pieces, each within the curve
     # share of the level curve: 1.3e-6 of the volume here
-    assert two.check.volume == pytest.approx(8 * one.check.volume, rel=1e-5)
+    assert two.check.volume == pytest.approx(8 * one.check.volume, rel=3e-6)
 
 
 def test_step_uncertainty_covers_every_edge(tmp_path):
@@ -463,6 +463,47 @@ def test_runs_of_curves_on_the_caps_are_one_edge(cells):
         assert edges <= 540
     assert result.check.valid and result.check.free_edges == 0
     assert result.check.max_edge_tolerance <= spec.tolerance
+
+
+def test_a_loop_uses_a_run_once_however_it_starts_and_walks():
+    """LatticeBuilder._elements: the run's pieces b, c become one use, also when the loop
+    starts between them (c, d, a, b) and when it walks them the other way (the chart's side)."""
+    from tpms_cad.brep.assemble import LatticeBuilder
+    from tpms_cad.brep.topology import Use
+
+    def use(name, rev=False):
+        return Use("curve", ("curve", name), (0, 0, 0), rev)
+
+    a, b, c, d = (use(n) for n in "abcd")
+    builder = LatticeBuilder.__new__(LatticeBuilder)
+    builder._run_of = {(b.key, b.offset): (0, False), (c.key, c.offset): (0, False)}
+    forward, backward = Use("run", ("run", 0), (0, 0, 0), False), Use("run", ("run", 0), (0, 0, 0), True)
+    assert builder._elements([a, b, c, d], (0, 0, 0)) == [a, forward, d]
+    assert builder._elements([c, d, a, b], (0, 0, 0)) == [forward, d, a]
+    walked_back = [use("d", True), use("c", True), use("b", True), use("a", True)]
+    assert builder._elements(walked_back, (0, 0, 0)) == [use("d", True), backward, use("a", True)]
+    # a chart's loop holds template offsets; the cell moves them onto the run's absolute ones
+    shifted = Use("curve", ("curve", "b"), (-1, 0, 0), False)
+    assert builder._elements([shifted], (1, 0, 0)) == [forward]
+
+
+def test_height_fit_solves_the_stacked_least_squares():
+    """fit.height_coef (normal equations with the cached roughness matrix) gives the
+    coefficients of the stacked problem [A; w Du; w Dv] c = [h; 0; 0] it replaced."""
+    from tpms_cad.brep.fit import clamped_knots, design, height_coef
+
+    rng = np.random.default_rng(5)
+    uv = rng.uniform(0, 1, size=(300, 2))
+    h = np.sin(3 * uv[:, 0]) * np.cos(2 * uv[:, 1])
+    nu, nv, smoothing = 6, 5, 1e-3
+    Bu, Bv = design(clamped_knots(0, 1, nu), uv[:, 0]), design(clamped_knots(0, 1, nv), uv[:, 1])
+    A = (Bu[:, :, None] * Bv[:, None, :]).reshape(len(uv), nu * nv)
+    Du = np.kron(np.diff(np.eye(nu), 2, axis=0), np.eye(nv))
+    Dv = np.kron(np.eye(nu), np.diff(np.eye(nv), 2, axis=0))
+    w = np.sqrt(smoothing * len(uv) / (nu * nv))
+    stacked = np.linalg.lstsq(np.concatenate([A, w * Du, w * Dv]),
+                              np.concatenate([h, np.zeros(len(Du) + len(Dv))]), rcond=None)[0]
+    assert np.allclose(height_coef(Bu, Bv, h, smoothing).ravel(), stacked, rtol=0, atol=1e-10)
 
 
 def test_fit_pool_workers_ignore_the_clis_sigterm_handler():

@@ -17,9 +17,6 @@ class Sphere:
     def field_gradient(self, p, cell_size):
         return 2 * p
 
-    def field_and_gradient(self, p, cell_size):
-        return self.field(p, cell_size), self.field_gradient(p, cell_size)
-
 
 def test_planes_of_cos_x_at_their_known_distance():
     """cos(2 pi x / L) = +-c: the planes x = +-x0 (mod L), x0 = L acos(c) / 2 pi."""

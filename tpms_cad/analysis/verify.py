@@ -191,8 +191,8 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
     step_len = np.zeros(len(p))
     for _ in range(iterations):
         q = p[active]
-        f, g = surface.field_and_gradient(q, cell_size)
-        f = f - target[active]
+        f = surface.field(q, cell_size) - target[active]
+        g = surface.field_gradient(q, cell_size)
         step = (f / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300))[:, None] * g
         p[active] = q - step
         step_len[active] = np.linalg.norm(step, axis=1)

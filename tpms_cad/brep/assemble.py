@@ -1,9 +1,10 @@
 """Assemble a lattice B-rep from one cell's fitted geometry, reusing it by periodicity.
 
 Each vertex, curve edge and straight edge is created once, keyed by its template element
-and its cell offset, and used by every face that borders it, so the shell is watertight by
-construction (no sewing). Curves, surfaces and pcurves are fitted once per template element
-and translated per cell; every edge carries a compact pcurve on each face (closest points,
+and its cell offset (a run of curves on the caps by ("run", index)), and used by every face
+that borders it, so the shell is watertight by construction (no sewing). Curves, surfaces and
+pcurves are fitted once per template element and translated per cell (runs once per shape
+of the lattice's outer planes, runs.py); every edge carries a compact pcurve on each face (closest points,
 on the curve's own knots; on a cap the poles mapped into the plane, exact) and a tolerance
 that covers the measured gap between curve and face. Only the outer boundary of the whole
 lattice gets caps: one planar face per connected region of each outer face (with holes),
@@ -39,7 +40,7 @@ from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve, occ_curve, occ_pcurve, occ_surface
 from .pool import ordered_map
 from .runs import Run, edge_valence, find_runs, fit_run, shape_key
-from .topology import CellSkeleton, Offset, Use, VertexRef, loop_points, loops_of, other_axes, root_point
+from .topology import CellSkeleton, Offset, Use, VertexRef, element, loop_points, loops_of, other_axes, root_point
 
 Cell = tuple[int, int, int]
 EDGE_TOLERANCE_MARGIN = 1.25  # edge tolerance = margin x the largest gap measured along it
@@ -68,7 +69,7 @@ class TemplateFit:
     surfaces: list[ChartSurface]
     pcurves: dict[tuple, SplineCurve]  # (chart, curve key, offset) -> (u, v) curve
     edge_gap: dict[tuple, float]  # curve key -> largest curve-surface gap over its charts
-    curve_target: float = 0.0  # what each level curve keeps (runs on the caps are fitted to it)
+    curve_target: float  # what each level curve keeps (runs on the caps are fitted to it)
 
 
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
@@ -124,7 +125,9 @@ class LatticeBuilder:
     def join_runs(self, cap_loops: list[list[Use]], cells: Cell) -> None:
         """Find the runs of curves on the caps (runs.py) and fit each once per shape."""
         sk, L = self.sk, self.L
-        chart_uses: dict[tuple, tuple[int, Cell]] = {}  # a boundary cell's curve edge -> its chart
+        # a boundary cell's edges -> a chart they bound (the only one for a cap's curves, which
+        # is all that is asked of it: the pieces of a run)
+        chart_uses: dict[tuple, tuple[int, Cell]] = {}
         for cell in np.ndindex(*cells):
             if all(0 < c < n - 1 for c, n in zip(cell, cells)):
                 continue  # no edge of an inner cell reaches the lattice's outer planes
@@ -132,7 +135,7 @@ class LatticeBuilder:
                 for use in loop:
                     off = tuple(a + b for a, b in zip(use.offset, cell))
                     chart_uses[(use.key, off)] = (index, cell)
-        absolute = [Use(k[0][0], k[0], k[1], False) for k in chart_uses]
+        absolute = [Use(key[0], key, off, False) for key, off in chart_uses]
         at = edge_valence(sk, absolute + [use for loop in cap_loops for use in loop])
         copies: dict[tuple, list[Run]] = {}  # runs by shape (translated copies)
         for run in find_runs(sk, cap_loops, at):
@@ -215,7 +218,7 @@ class LatticeBuilder:
                 v0, v1 = self._vertex(run.start), self._vertex(run.end)
                 mk = BRepBuilderAPI_MakeEdge(occ_curve(run.curve), v0, v1)
             else:
-                el = self.sk.curves[use.key] if use.kind == "curve" else self.sk.segments[use.key]
+                el = element(self.sk, use)
                 v0, v1 = self._vertex(el.start.shifted(off)), self._vertex(el.end.shifted(off))
                 if use.kind == "curve":
                     shift = gp_Vec(*map(float, np.array(off, dtype=float) * self.L))
@@ -288,12 +291,9 @@ class LatticeBuilder:
         return FaceRecord(face, keys)
 
     def _plane_pcurve(self, use: Use, origin: np.ndarray, frame: np.ndarray):
-        if use.kind == "run":
-            c = self.runs[use.key[1]].curve
-            return occ_pcurve(SplineCurve(c.knots, (c.poles - origin) @ frame))
         shift = np.array(use.offset, dtype=float) * self.L
-        if use.kind == "curve":
-            c = self.fit.curves[use.key]
+        if use.kind != "segment":  # a curve's poles mapped into the plane (a run's are absolute)
+            c = self.runs[use.key[1]].curve if use.kind == "run" else self.fit.curves[use.key]
             return occ_pcurve(SplineCurve(c.knots, (c.poles + shift - origin) @ frame))
         seg = self.sk.segments[use.key]
         a, b = (seg.points + shift - origin) @ frame
@@ -329,7 +329,7 @@ def outer_face_regions(sk: CellSkeleton, cells: Cell, axis: int, side: int) -> l
                 for cap in loops:
                     for use in cap.loop:
                         off = tuple(u + v for u, v in zip(use.offset, cell))
-                        el = sk.curves[use.key] if use.kind == "curve" else sk.segments[use.key]
+                        el = element(sk, use)
                         absolute = Use(use.kind, use.key, off, False)
                         if absolute in count:
                             count[absolute] += 1

@@ -1,8 +1,9 @@
-"""Least-squares cubic B-splines in numpy: curves with fixed ends, height fields over charts.
+"""Least-squares B-splines in numpy: curves with fixed ends, bicubic height fields over charts.
 
-The B-rep spends its tolerance here: each curve and each chart surface is fitted with a few
-poles on uniform clamped knots (C2 inside), and the caller raises the pole count only until
-an independent measure of the distance to the level set keeps its share of the tolerance.
+The B-rep spends its tolerance here: each curve (a quadratic Bezier or a cubic) and each chart
+surface (bicubic, C2 inside) is fitted with a few poles on clamped knots, uniform but for a
+run's joints (runs.py), and the caller looks for the fewest poles whose independent measure
+of the distance to the level set keeps its share of the tolerance.
 Everything is a plain knot vector plus poles, evaluated through scipy's B-spline design
 matrices, so fits are measured in bulk before any OCC object is made.
 """
@@ -26,7 +27,8 @@ def clamped_knots(lo: float, hi: float, poles: int, degree: int = DEGREE) -> np.
 
 
 def greville(knots: np.ndarray) -> np.ndarray:
-    """Greville abscissae: the poles of the identity function x(u) = u on these knots."""
+    """Greville abscissae: the poles of the identity function x(u) = u on these knots (of
+    DEGREE: the surfaces' knots)."""
     count = len(knots) - DEGREE - 1
     return np.array([knots[i + 1: i + DEGREE + 1].mean() for i in range(count)])
 
@@ -34,8 +36,8 @@ def greville(knots: np.ndarray) -> np.ndarray:
 def design(knots: np.ndarray, x: np.ndarray, degree: int = DEGREE) -> np.ndarray:
     """Dense basis matrix B[i, j] = N_j(x_i) (x clipped into the knot range): the spline whose
     coefficients are the identity, which is 5-8x faster than the sparse design_matrix for the
-    small fits here (no sparse round trip; construct_fast skips the checks of a knot vector
-    that clamped_knots made)."""
+    small fits here (no sparse round trip; construct_fast skips the checks of a knot vector,
+    which clamped_knots or runs._spread made)."""
     x = np.clip(np.asarray(x, dtype=float), knots[degree], knots[-degree - 1])
     return BSpline.construct_fast(knots, np.eye(len(knots) - degree - 1), degree)(x)
 

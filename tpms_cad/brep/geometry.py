@@ -1,11 +1,11 @@
 """Curves and height-field chart surfaces fitted to the level sets with the fewest poles.
 
-A level curve is a least-squares cubic through Newton-refined points of F = s in its box face,
-its ends pinned to the shared roots; its pole count is the smallest whose in-plane distance to
-the level curve keeps CURVE_SHARE of the tolerance. A chart surface is a height field
+A level curve is a least-squares quadratic Bezier or cubic through Newton-refined points of
+F = s in its box face, its ends pinned to the shared roots: the first form (CURVE_FORMS) whose
+in-plane distance to the level curve keeps CURVE_SHARE of the tolerance. A chart surface is a height field
 h(u, v) over the chart's frame (origin, e1, e2, w): heights solved by Newton along w inside
 the chart's outline, plus the exact boundary points, fitted by least squares with a small
-pole grid whose distance to the level set keeps the surface's share. An edge's pcurve on a
+pole grid whose distance to the level set keeps the surface's share (the fewest found). An edge's pcurve on a
 chart maps the curve's points to their closest surface points and is fitted on the curve's
 own knots (as few poles as the curve; see ChartSurface.pcurves for why not the exact
 along-w map); on a planar cap the poles are mapped into the plane, which is exact.

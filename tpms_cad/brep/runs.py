@@ -21,9 +21,9 @@ import numpy as np
 
 from .fit import SplineCurve, fit_curve
 from .geometry import chord_parameters, curve_distance
-from .topology import CellSkeleton, Curve, Offset, Use, VertexRef, end_to_end
+from .topology import CellSkeleton, Curve, Offset, Use, VertexRef, element, end_to_end
 
-EdgeKey = tuple[tuple, Offset]  # (template element key, absolute cell offset)
+PieceKey = tuple[tuple, Offset]  # an edge: (template element key, absolute cell offset)
 
 
 @dataclass
@@ -41,21 +41,21 @@ class Run:
 
 def ends(sk: CellSkeleton, use: Use) -> tuple[VertexRef, VertexRef]:
     """A use's first and last vertex in walking order (its offset applied)."""
-    el = sk.curves[use.key] if use.kind == "curve" else sk.segments[use.key]
+    el = element(sk, use)
     a, b = el.start.shifted(use.offset), el.end.shifted(use.offset)
     return (b, a) if use.reversed else (a, b)
 
 
-def edge_valence(sk: CellSkeleton, uses: Iterable[Use]) -> dict[VertexRef, set[EdgeKey]]:
+def edge_valence(sk: CellSkeleton, uses: Iterable[Use]) -> dict[VertexRef, set[PieceKey]]:
     """The distinct edges (element key, offset) that reach each vertex."""
-    at: dict[VertexRef, set[EdgeKey]] = {}
+    at: dict[VertexRef, set[PieceKey]] = {}
     for use in uses:
         for v in ends(sk, use):
             at.setdefault(v, set()).add((use.key, use.offset))
     return at
 
 
-def find_runs(sk: CellSkeleton, cap_loops: list[list[Use]], at: dict[VertexRef, set[EdgeKey]]) -> list[Run]:
+def find_runs(sk: CellSkeleton, cap_loops: list[list[Use]], at: dict[VertexRef, set[PieceKey]]) -> list[Run]:
     """Runs of two or more curves in the cap loops whose joints only their two edges reach.
     A loop whose every joint qualifies stays as it is (an edge must have two vertices)."""
     runs = []
@@ -71,8 +71,9 @@ def find_runs(sk: CellSkeleton, cap_loops: list[list[Use]], at: dict[VertexRef, 
             use = loop[(first + k) % n]
             piece.append(use)
             if not joint[(first + k) % n]:
-                if len(piece) > 1:
-                    runs.append(Run(piece, ends(sk, piece[0])[0], ends(sk, piece[-1])[1]))
+                start, end = ends(sk, piece[0])[0], ends(sk, piece[-1])[1]
+                if len(piece) > 1 and start != end:  # all but one joint: it would close on itself
+                    runs.append(Run(piece, start, end))
                 piece = []
     return runs
 
@@ -87,16 +88,17 @@ def run_points(sk: CellSkeleton, run: Run) -> np.ndarray:
     return end_to_end(parts)
 
 
-# A run's curve may have this many poles more than its pieces: one edge, two pcurves and a
-# vertex fewer save about three times what two more poles cost in the file.
+# A run's curve may have this many poles more than its pieces (each joint's pole counted
+# once): one edge, two pcurves and a vertex fewer save about three times what two more poles
+# cost in the file.
 EXTRA_POLES = 2
 
 
 def fit_run(sk: CellSkeleton, run: Run, target: float, budget: int) -> SplineCurve | None:
     """One curve through the run's pieces with knots at their joints (where the pieces'
     curvature changes) plus `extra` uniform ones, quadratic or cubic: the fewest poles that
-    keep target. None if that takes more than budget + EXTRA_POLES poles (budget: what the
-    pieces have between them); then the pieces stay."""
+    keep target. None if that takes more than budget + EXTRA_POLES poles (budget: the
+    pieces' poles, each joint's once); then the pieces stay."""
     first = sk.curves[run.pieces[0].key]
     points = run_points(sk, run)
     chain = Curve(first.level, first.face, -1, run.start, run.end, points)
@@ -110,7 +112,10 @@ def fit_run(sk: CellSkeleton, run: Run, target: float, budget: int) -> SplineCur
             break
         inner = _spread(joints, np.linspace(params[0], params[-1], extra + 2)[1:-1], params[0], params[-1])
         knots = np.concatenate([[params[0]] * (degree + 1), inner, [params[-1]] * (degree + 1)])
-        fitted = fit_curve(points, params, knots=knots)
+        try:
+            fitted = fit_curve(points, params, knots=knots)
+        except np.linalg.LinAlgError:  # a knot span that no point reaches
+            continue
         fitted.poles[:, axis] = points[0, axis]  # exactly in the outer plane
         if curve_distance(sk, chain, fitted) <= target:
             return fitted

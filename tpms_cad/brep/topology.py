@@ -231,12 +231,17 @@ def loops_of(uses: list[tuple[Use, VertexRef, VertexRef]]) -> list[list[Use]]:
     return loops
 
 
+def element(sk: CellSkeleton, use: Use) -> "Curve | Segment":
+    """The curve or straight segment a use refers to."""
+    return sk.curves[use.key] if use.kind == "curve" else sk.segments[use.key]
+
+
 def loop_points(sk: CellSkeleton, loop: list[Use]) -> np.ndarray:
     """The loop's points in order (template coords, offsets applied), closing point dropped."""
     L = sk.spec.cell_size
     parts = []
     for use in loop:
-        el = sk.curves[use.key] if use.kind == "curve" else sk.segments[use.key]
+        el = element(sk, use)
         pts = el.points[::-1] if use.reversed else el.points
         parts.append(pts[:-1] + np.array(use.offset) * L)
     return np.concatenate(parts)
