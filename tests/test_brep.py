@@ -506,6 +506,28 @@ def test_height_fit_solves_the_stacked_least_squares():
     assert np.allclose(height_coef(Bu, Bv, h, smoothing).ravel(), stacked, rtol=0, atol=1e-10)
 
 
+def test_forked_workers_of_a_process_that_checked_a_cell_can_check_cells(tmp_path):
+    """OCCT's thread pool, started by the parent's check (BRepMesh on its threads), is copied
+    into forked children without its threads: a child's check used to wait on them for ever
+    (scripts/mesh_grid.py hung). Now such a child meshes on its own thread."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "fork_after_check.py"
+    script.write_text(
+        "from concurrent.futures import ProcessPoolExecutor\n"
+        "from tpms_cad import build_brep, make_spec\n"
+        "def case(p):\n"
+        "    return build_brep(make_spec('primitive', porosity=p)).check.valid\n"
+        "if __name__ == '__main__':\n"
+        "    assert case(0.6)\n"
+        "    with ProcessPoolExecutor(2) as pool:\n"
+        "        print(list(pool.map(case, [0.5, 0.7])))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[True, True]"
+
+
 def test_fit_pool_workers_ignore_the_clis_sigterm_handler():
     """The CLI raises on SIGTERM (like Ctrl-C); forked fit workers inherited that, so the pool's
     terminate() made them raise inside its queue locks: tracebacks on stderr, and now and then

@@ -4,6 +4,7 @@ writer (io.step) all need them."""
 
 from __future__ import annotations
 
+import os
 from typing import Iterator
 
 import numpy as np
@@ -89,13 +90,28 @@ def run_boolean(op, arguments: list[TopoDS_Shape], tools: list[TopoDS_Shape], wh
     return op.Shape()
 
 
+_THREADS_STARTED_IN: int | None = None  # the process that let OCCT start its thread pool
+
+
+def occt_threads() -> bool:
+    """Whether OCCT may run on its own threads here: the command may use several cores, and
+    this is not a forked child of a process that started OCCT's thread pool. fork copies the
+    pool but none of its threads, so a child that asks it for work waits for ever
+    (scripts/mesh_grid.py's workers hung so in BRepMesh, their parent having checked a cell)."""
+    global _THREADS_STARTED_IN
+    if not several_workers():
+        return False
+    if _THREADS_STARTED_IN is None:
+        _THREADS_STARTED_IN = os.getpid()
+    return _THREADS_STARTED_IN == os.getpid()
+
+
 def mesh_faces(shape: TopoDS_Shape, deflection: float, angle: float) -> None:
     """BRepMesh every face of shape (linear deflection, angular in radians), on OCCT's threads
-    (all cores) unless the command is held to one worker (TPMS_CAD_WORKERS=1, a study's
-    worker). Each face is meshed on its own: the nodes and triangles came out the same on a
-    diamond cell (tests/test_verify.py) and on the D 10 mm gyroid cylinder's fill (188,996
-    nodes), which meshed in 2.8 s against 3.6 s."""
-    BRepMesh_IncrementalMesh(shape, deflection, False, angle, several_workers())
+    (all cores) where occt_threads() allows. Each face is meshed on its own: the nodes and
+    triangles came out the same on a diamond cell (tests/test_verify.py) and on the D 10 mm
+    gyroid cylinder's fill (188,996 nodes), which meshed in 2.8 s against 3.6 s."""
+    BRepMesh_IncrementalMesh(shape, deflection, False, angle, occt_threads())
 
 
 def has_triangulation(face: TopoDS_Face) -> bool:

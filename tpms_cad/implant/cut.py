@@ -14,7 +14,7 @@ from __future__ import annotations
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Common, BRepAlgoAPI_Cut
 from OCP.TopoDS import TopoDS_Shape
 
-from ..occtools import run_boolean
+from ..occtools import occt_threads, run_boolean
 
 # OCCT's fuzzy value, as a share of the tolerance: geometry this close counts as touching. A
 # cylinder D 4 mm tangent to the gyroid's cut planes (x = 1 mm in 2 mm cells) met the level
@@ -24,8 +24,8 @@ FUZZY_SHARE = 0.05
 
 
 def common(a: TopoDS_Shape, b: TopoDS_Shape, what: str, fuzzy: float) -> TopoDS_Shape:
-    return run_boolean(BRepAlgoAPI_Common(), [a], [b], what, fuzzy, parallel=True)
+    return run_boolean(BRepAlgoAPI_Common(), [a], [b], what, fuzzy, parallel=occt_threads())
 
 
 def cut(a: TopoDS_Shape, b: TopoDS_Shape, what: str, fuzzy: float) -> TopoDS_Shape:
-    return run_boolean(BRepAlgoAPI_Cut(), [a], [b], what, fuzzy, parallel=True)
+    return run_boolean(BRepAlgoAPI_Cut(), [a], [b], what, fuzzy, parallel=occt_threads())

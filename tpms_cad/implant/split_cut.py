@@ -39,7 +39,7 @@ from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Shape, TopoDS_Shell, Topo
 
 from ..analysis.verify import volume
 from ..brep.assemble import as_compound
-from ..occtools import edge_face_map, faces, faces_of_edge
+from ..occtools import edge_face_map, faces, faces_of_edge, occt_threads
 from .bodies import Distance
 
 
@@ -161,7 +161,7 @@ def split_boolean(lattice: TopoDS_Shape, region: TopoDS_Shape, region_distance: 
     gf.AddArgument(as_compound(crossing))
     gf.AddArgument(as_compound(region_faces))
     gf.SetFuzzyValue(fuzzy)
-    gf.SetRunParallel(True)
+    gf.SetRunParallel(occt_threads())
     gf.Perform()
     if gf.HasErrors():
         return "OCCT's General Fuse failed"
