@@ -35,9 +35,12 @@ def independent_sicn(points, tets):
 
 # worst SICN as measured on 2026-12-14 (gmsh 4.15), less ~15 %: a mesher or B-rep change that
 # makes worse tetrahedra fails here long before the product's own bar of 0.1.
-# I-WP 0.6 is the case whose k/8 cut planes left a 4 um B-rep edge (min SICN 0.09)
+# I-WP 0.6 is the case whose k/8 cut planes left a 4 um B-rep edge (min SICN 0.09). P 0.6
+# measured 0.343 until the caps' runs of curves became one edge each (runs.py, 2026-12-15):
+# 0.233, the worst tet next to a cap where a vertex used to hold a node; the 2x2x2 grid's
+# worst case stayed 0.18 (docs/meshing.md)
 @pytest.mark.parametrize("name,porosity,sicn", [("diamond", 0.9, 0.17), ("iwp", 0.6, 0.24),
-                                                ("primitive", 0.6, 0.29)])
+                                                ("primitive", 0.6, 0.20)])
 def test_cells_mesh_with_good_tetrahedra(name, porosity, sicn, tmp_path, step_file):
     spec, step = _step(step_file, name, porosity)
     out = tmp_path / "cell.inp"
