@@ -19,7 +19,7 @@ from ..errors import ValidationError
 from ..field.numerics import project_onto_levels
 from ..field.roots import bracketed_roots
 from ..spec import LatticeSpec
-from .charts import find_caps, find_charts
+from .charts import find_caps, find_charts, surface_pieces
 from .join import join_curves
 from .merge import merge_charts
 from .planes import FALLBACK_BOXES, MORE_BOXES, cut_planes, root_clearance
@@ -76,9 +76,10 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -
 
 
 def _skeleton_on(sk: CellSkeleton, samples: np.ndarray) -> CellSkeleton:
+    pieces = surface_pieces(sk, samples)
     find_roots(sk, samples)
     trace_curves(sk, samples)
-    find_charts(sk, samples)
+    find_charts(sk, pieces)
     find_caps(sk)
     merge_charts(sk)
     join_curves(sk)

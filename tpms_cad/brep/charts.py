@@ -1,5 +1,6 @@
-"""Skeleton stages in the boxes: the chart (one disk of a level surface) of each boundary loop,
-with the axis of its narrowest normal cone, and the cap loops on the cell's outer faces."""
+"""Skeleton stages in the boxes: the surface's pieces in each box (disks, or the plane set is
+refused), the chart of each boundary loop with the axis of its narrowest normal cone, and the
+cap loops on the cell's outer faces."""
 
 from __future__ import annotations
 
@@ -38,32 +39,64 @@ def _box_uses(sk: CellSkeleton, box, level: int) -> list[tuple[Use, VertexRef, V
 
 
 def _box_meshes(sk: CellSkeleton, samples: np.ndarray, boxes) -> list[tuple]:
-    """(box, level, loops, vertices, faces) of every box and level the surface crosses."""
+    """(box, level, vertices, faces) of every box and level the surface crosses."""
     meshes = []
     for box in boxes:
         ii = [sk.span(box[a]) for a in range(3)]
         block = samples[np.ix_(*ii)]
         origin = np.array([sk.node(k) for k in box])
         for li, s in enumerate(sk.levels):
-            uses = _box_uses(sk, box, li)
-            loops = loops_of(uses) if uses else []
-            if not (block.min() < s < block.max()):
-                if loops:
-                    raise ValidationError(f"box {box}: curves but no surface")
-                continue
-            verts, faces, _, _ = marching_cubes(block, s, spacing=(sk.delta,) * 3)
-            meshes.append((box, li, loops, verts + origin, faces))
+            if block.min() < s < block.max():
+                verts, faces, _, _ = marching_cubes(block, s, spacing=(sk.delta,) * 3)
+                meshes.append((box, li, verts + origin, faces))
     return meshes
 
 
-def find_charts(sk: CellSkeleton, samples: np.ndarray) -> None:
-    """One chart per boundary loop in each box, refused unless every piece is a disk. The
-    boxes go slab by slab (x), so a plane set that fails does so after a slab's work."""
-    m, L = sk.m, sk.spec.cell_size
-    pending = []  # (box, level, loop, vertices, normals) of each chart, axes found in one batch
+def euler_characteristics(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """V - E + F of each connected piece of a triangle mesh (vertex labels 0, 1, ...): 1 for a
+    disk, 0 for an annulus, 2 for a closed sphere."""
+    a = faces.astype(np.int64).ravel()
+    b = faces[:, [1, 2, 0]].astype(np.int64).ravel()
+    first = np.unique(np.minimum(a, b) * len(labels) + np.maximum(a, b)) // len(labels)  # an end of each edge
+    count = int(labels.max()) + 1
+    return (np.bincount(labels, minlength=count) - np.bincount(labels[first], minlength=count)
+            + np.bincount(labels[faces[:, 0]], minlength=count))
+
+
+def surface_pieces(sk: CellSkeleton, samples: np.ndarray) -> dict[tuple, list[tuple]]:
+    """Per box: (level, vertices, faces, piece label of each vertex) of every level the surface
+    crosses there. Refused as soon as a piece is not a disk (its Euler characteristic is not
+    1), before any curve is traced: an I-WP plane set that holds an annulus (porosity 0.7)
+    failed after 0.5 s of curves and charts, and now fails on its meshes. The boxes go slab by
+    slab (x), so it fails after the slab that holds the annulus."""
+    m = sk.m
+    pieces: dict[tuple, list[tuple]] = {}
     for slab in range(m):
         meshes = _box_meshes(sk, samples, [(slab, j, k) for j in range(m) for k in range(m)])
-        for (box, li, loops, verts, faces), comp in zip(meshes, _components(meshes)):
+        for (box, li, verts, faces), labels in zip(meshes, _components([(v, f) for _, _, v, f in meshes])):
+            chi = euler_characteristics(labels, faces)
+            if np.any(chi != 1):
+                raise ValidationError(f"box {box} level {li}: a surface piece that is not a disk (Euler "
+                                      f"characteristic {int(chi[chi != 1][0])}); " + MORE_BOXES)
+            pieces.setdefault(box, []).append((li, verts, faces, labels))
+    return pieces
+
+
+def find_charts(sk: CellSkeleton, pieces: dict[tuple, list[tuple]]) -> None:
+    """One chart per boundary loop in each box (pieces: surface_pieces), refused unless each
+    piece is bounded by exactly one loop."""
+    m, L = sk.m, sk.spec.cell_size
+    pending = []  # (box, level, loop, vertices, normals) of each chart, axes found in one batch
+    for box in np.ndindex(m, m, m):
+        meshes = {li: mesh for li, *mesh in pieces.get(box, [])}
+        for li in range(len(sk.levels)):
+            uses = _box_uses(sk, box, li)
+            loops = loops_of(uses) if uses else []
+            if li not in meshes:
+                if loops:
+                    raise ValidationError(f"box {box}: curves but no surface")
+                continue
+            verts, _, comp = meshes[li]
             count = comp.max() + 1
             if count != len(loops):
                 raise ValidationError(
@@ -111,8 +144,8 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
     return w
 
 
-def _components(meshes: list[tuple]) -> list[np.ndarray]:
-    """Connected-component labels (0, 1, ...) of each mesh's vertices: one graph of all the
+def _components(meshes: list[tuple[np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+    """Connected-component labels (0, 1, ...) of each (vertices, faces) mesh's vertices: one graph of all the
     meshes side by side, so scipy is called once per slab, not once per box and level (659
     calls took 0.6 s on the I-WP cell)."""
     from scipy.sparse import coo_matrix
@@ -120,9 +153,9 @@ def _components(meshes: list[tuple]) -> list[np.ndarray]:
 
     if not meshes:
         return []
-    sizes = np.array([len(mesh[3]) for mesh in meshes])
+    sizes = np.array([len(verts) for verts, _ in meshes])
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    faces = np.concatenate([mesh[4] + start for mesh, start in zip(meshes, starts)])
+    faces = np.concatenate([tri + start for (_, tri), start in zip(meshes, starts)])
     i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
     j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
     total = int(sizes.sum())
