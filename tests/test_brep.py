@@ -328,6 +328,82 @@ def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch)
     assert pickle.loads(pickle.dumps(_detached(build_skeleton(spec)))).charts
 
 
+def test_the_first_fit_needs_no_occ():
+    """A command builds the skeleton and fits it in a forked child while it imports OCP
+    (api._build_brep): that pays only while nothing the fit imports pulls OCP in. A fresh
+    process, fits on one core."""
+    import subprocess
+    import sys
+
+    from helpers import user_environment
+
+    code = """
+import sys
+from tpms_cad import make_spec
+from tpms_cad.api import _first_fit
+from tpms_cad.progress import Progress
+sk, fit, seconds = _first_fit(make_spec("primitive", porosity=0.7), None, Progress.quiet())
+assert len(fit.surfaces) == len(sk.charts) > 0 and set(seconds) == {"skeleton", "fit"}
+print(sorted(name for name in sys.modules if name.split(".")[0] == "OCP"))
+"""
+    env = {**user_environment(), "TPMS_CAD_WORKERS": "1"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_a_child_that_forks_workers_takes_them_with_it(monkeypatch, tmp_path):
+    """Beside(forks=True): the child may fork fit workers of its own (a daemonic one may not),
+    and when it is cancelled its workers die with it instead of waiting on their task queue
+    for ever (pool._worker_signals asks for SIGTERM when their parent ends)."""
+    import os
+    import sys
+    import time
+
+    import tpms_cad.brep.pool as pool
+
+    monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
+    monkeypatch.setattr(pool.threading, "active_count", lambda: 1)  # pytest-xdist runs threads here
+    count = 2 * pool.MIN_ITEMS_PER_WORKER
+
+    def fitted():
+        return os.getpid(), pool.worker_count(count), list(pool.ordered_map(lambda i: (i * i, os.getpid()), count))
+
+    child, workers, values = pool.Beside(fitted, forks=True).result()
+    assert child != os.getpid() and workers == 2
+    assert [v for v, _ in values] == [i * i for i in range(count)] and child not in {p for _, p in values}
+    if not sys.platform.startswith("linux"):
+        return
+    marker = tmp_path / "pids"
+
+    def stuck():
+        def task(i):
+            with open(marker, "a") as fh:
+                fh.write(f"{os.getpid()}\n")
+            time.sleep(600)
+
+        list(pool.ordered_map(task, count))
+
+    beside = pool.Beside(stuck, forks=True)
+    deadline = time.time() + 60
+    while not (marker.exists() and marker.read_text().strip()) and time.time() < deadline:
+        time.sleep(0.05)
+    beside.cancel()
+    pids = {int(p) for p in marker.read_text().split()}
+    assert pids
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+
+    while any(alive(p) for p in pids) and time.time() < deadline:
+        time.sleep(0.05)
+    assert not any(alive(p) for p in pids)
+
+
 def test_gyroid_fragments_are_dropped_and_reported_or_kept():
     spec, dropped = built("gyroid", 0.5)
     assert len(dropped.dropped_fragments) == 2
@@ -391,6 +467,48 @@ def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
     gyroid = make_spec("gyroid", porosity=0.7)
     assert len(cut_planes(gyroid)) == 1
     assert list(build_skeleton(gyroid).planes) == [0, 24, 48, 72, 96]
+
+
+def test_euler_characteristics_tell_disks_from_annuli_and_spheres():
+    """charts.euler_characteristics on marching-cubes pieces of known shape: a sphere cut by a
+    plane (a cap, a disk: 1), a tube's wall in a box (an annulus: 0), a whole sphere (2)."""
+    from skimage.measure import marching_cubes
+
+    from tpms_cad.brep.charts import _components, euler_characteristics
+
+    g = np.linspace(-1, 1, 41)
+    x, y, z = np.meshgrid(g, g, g, indexing="ij")
+
+    def pieces(field, level):
+        verts, faces, _, _ = marching_cubes(field, level)
+        labels = _components([(verts, faces)])[0]
+        return sorted(euler_characteristics(labels, faces).tolist())
+
+    sphere = x * x + y * y + z * z
+    assert pieces(sphere, 0.5) == [2]
+    assert pieces(sphere[:, :, 25:], 0.5) == [1]  # the cap above z = 0.25
+    assert pieces(x * x + y * y, 0.3) == [0]  # a tube through the box
+    # two pieces at once: a whole small sphere, and half of one cut by the box's face x = 1
+    assert pieces(np.minimum(sphere - 0.1, (x - 1.0) ** 2 + y * y + z * z - 0.04), 0.0) == [1, 2]
+
+
+def test_a_plane_set_with_an_annulus_is_refused_before_curves_are_traced():
+    """I-WP at 0.7: its second plane set holds an annulus in box (2, 2, 2). surface_pieces
+    refuses it from the meshes alone (the curves cost 0.5 s more), and the skeleton goes on to
+    the next set, as it did when the annulus was found among the charts."""
+    from tpms_cad.brep.cells import build_skeleton, sample_lattice
+    from tpms_cad.brep.charts import surface_pieces
+    from tpms_cad.brep.planes import cut_planes
+    from tpms_cad.brep.topology import CellSkeleton
+
+    spec = make_spec("iwp", porosity=0.7)
+    n = 192
+    planes = np.array([int(round(f * n)) for f in cut_planes(spec)[1]] + [n])
+    sk = CellSkeleton(spec, planes, spec.network.levels(spec.level), spec.network.signs())
+    with pytest.raises(ValidationError, match=r"box \(2, 2, 2\) level 1: a surface piece that is not a disk"):
+        surface_pieces(sk, sample_lattice(spec, n))
+    assert not sk.curves and not sk.charts
+    assert list(build_skeleton(spec).planes) == [int(round(f * n)) for f in cut_planes(spec)[3]] + [n]
 
 
 def test_a_thick_gyroid_sheet_falls_back_to_eighth_boxes():

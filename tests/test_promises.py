@@ -38,6 +38,36 @@ def test_a_failed_check_writes_nothing_and_force_writes_it_flagged(command, cell
     assert r.returncode == 1 and "deviation" in r.stderr
 
 
+def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypatch):
+    """build_brep(prepare_step=True), as the command does: the STEP file is made in a forked
+    child while the checks run. What is written is the file made after the checks; a failed
+    check stops the child and writes nothing; --force writes the flagged header, which the
+    file made beside does not have."""
+    import multiprocessing
+
+    from tpms_cad.brep import pool
+
+    monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
+    monkeypatch.setattr(pool.threading, "active_count", lambda: 1)  # pytest-xdist runs threads here
+    spec = make_spec("primitive", porosity=0.7)
+    result = api.build_brep(spec, prepare_step=True)
+    assert result.prepared_step is not None and result.prepared_step._process is not None  # made beside
+    api.write_outputs(result, step=tmp_path / "beside.step")
+    assert result.prepared_step is None and multiprocessing.active_children() == []
+    api.write_outputs(api.build_brep(spec), step=tmp_path / "after.step")
+    assert (tmp_path / "beside.step").read_bytes() == (tmp_path / "after.step").read_bytes()
+
+    monkeypatch.setattr(api, "SURFACE_SHARE", 1e4)  # the check fails, on every fit
+    failed = api.build_brep(spec, prepare_step=True)
+    assert failed.failures() and failed.prepared_step is not None
+    with pytest.raises(api.ValidationError, match="nothing written"):
+        api.write_outputs(failed, step=tmp_path / "failed.step")
+    assert not (tmp_path / "failed.step").exists() and multiprocessing.active_children() == []
+    forced = api.build_brep(spec, prepare_step=True)
+    api.write_outputs(forced, step=tmp_path / "forced.step", force=True)
+    assert "FLAGGED=" in (tmp_path / "forced.step").read_text() and multiprocessing.active_children() == []
+
+
 def test_stl_whose_mesh_fails_its_check_writes_nothing(tmp_path, monkeypatch):
     """A capped mesh with triangles missing (not watertight): exit 1, nothing written."""
     from tpms_cad.mesh import capped as mesh_module

@@ -30,7 +30,8 @@ if TYPE_CHECKING:  # OCC and the B-rep modules load in build_brep: `tpms-cad stl
     from OCP.TopoDS import TopoDS_Shape
 
     from .analysis.verify import BrepCheck
-    from .brep.assemble import TemplateFit
+    from .brep.pool import Beside
+    from .brep.template import TemplateFit
     from .brep.topology import CellSkeleton
 
 # How the tolerance is spent: each chart surface keeps SURFACE_SHARE of it to its level set,
@@ -61,6 +62,8 @@ class BrepResult:
     fit_attempts: int = 1  # fits of the cell (more when the check cut the shares; times add up)
     fit_share: float = 1.0  # the share multiplier the result was fitted with
     fuse_volume_error: float | None = None  # with plates: V(fused) / (V(lattice) + V(plates)) - 1
+    # the STEP file being made in a forked child while the checks ran (build_brep(prepare_step=True))
+    prepared_step: Beside[bytes] | None = field(default=None, repr=False, compare=False)
 
     @property
     def shape(self) -> Solid | Compound:
@@ -98,8 +101,13 @@ class BrepResult:
         return self.spec.describe()
 
     def product_name(self) -> str:
-        s = self.spec
-        return f"tpms {s.surface.name} {s.network} {s.cells_label}"
+        return _product_name(self.spec)
+
+    def discard_prepared_step(self) -> None:
+        """Stop making the STEP file beside (it is not going to be written)."""
+        if self.prepared_step is not None:
+            self.prepared_step.cancel()
+            self.prepared_step = None
 
     def report(self) -> dict:
         c = self.check
@@ -124,7 +132,8 @@ class BrepResult:
 
 
 def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | None = None,
-               progress: Progress | None = None, skeleton: CellSkeleton | None = None) -> BrepResult:
+               progress: Progress | None = None, skeleton: CellSkeleton | None = None,
+               prepare_step: bool = False) -> BrepResult:
     """Fit, assemble and measure: every chart and curve with the fewest poles that keep its
     share of the tolerance, fitted again with smaller shares (up to three fits) when the
     independent check finds a face beyond DEVIATION_SHARE or a volume-fraction bias.
@@ -136,6 +145,9 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         boxes: cut each cell into boxes x boxes x boxes instead of the type's own planes.
         skeleton: the cell's skeleton already built for this spec (it may differ only in its
             cell counts: a fill plans with one), so it is not built again.
+        prepare_step: make the STEP file in a forked child while the checks run, for
+            write_outputs(step=...) to take (a 2x2x2 diamond's checks and STEP text took 1.5 s
+            each, one after the other); without a second core it is made when written.
     Returns:
         BrepResult: the OCC shape, everything measured, failures() (empty when it passed).
     Raises:
@@ -148,7 +160,7 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
                          "into one solid, and kept corner fragments would be extra solids",
                          param="keep_fragments")
     with one_blas_thread():
-        return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet(), skeleton)[0]
+        return _build_brep(spec, keep_fragments, boxes, progress or Progress.quiet(), skeleton, prepare_step)[0]
 
 
 def build_covering_lattice(spec: LatticeSpec, progress: Progress | None = None,
@@ -188,40 +200,67 @@ def _detached(sk: CellSkeleton) -> CellSkeleton:
     return sk
 
 
-def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress,
-                skeleton: CellSkeleton | None = None) -> tuple[BrepResult, CellSkeleton, TemplateFit]:
+def _first_fit(spec: LatticeSpec, boxes: int | None, progress: Progress,
+               skeleton: CellSkeleton | None = None) -> tuple[CellSkeleton, TemplateFit, dict[str, float]]:
+    """The skeleton (unless given) and its fit at the full shares of the tolerance, with the
+    seconds of each: numpy and scipy only, so it can run beside the import of OCP."""
     from .brep.cells import build_skeleton
+    from .brep.template import fit_template
+
+    t0 = time.perf_counter()
+    sk = skeleton or build_skeleton(spec, m=boxes)
+    t1 = time.perf_counter()
+    fit = fit_template(sk, CURVE_SHARE * spec.tolerance, SURFACE_SHARE * spec.tolerance, progress)
+    return sk, fit, {"skeleton": t1 - t0, "fit": time.perf_counter() - t1}
+
+
+def _product_name(spec: LatticeSpec) -> str:
+    return f"tpms {spec.surface.name} {spec.network} {spec.cells_label}"
+
+
+def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress,
+                skeleton: CellSkeleton | None = None,
+                prepare_step: bool = False) -> tuple[BrepResult, CellSkeleton, TemplateFit]:
     from .brep.pool import Beside
 
-    times: dict[str, float] = {}
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
-    sk, pending = None, None
+    if skeleton is not None and (boxes is not None or replace(skeleton.spec, cells=spec.cells) != spec):
+        skeleton = None
+    if skeleton is not None:
+        skeleton = replace(skeleton, spec=spec)  # the cell is the same: only assemble reads the counts
+    pending = None
     try:
-        if skeleton is not None and boxes is None and replace(skeleton.spec, cells=spec.cells) == spec:
-            sk = replace(skeleton, spec=spec)  # the cell is the same: only assemble reads the counts
-        elif "OCP" not in sys.modules:
-            # a command's first build: the skeleton (no OCC in it) is built on another core
-            # while this process imports OCP, about a second of dynamic linking
-            pending = Beside(lambda: _detached(build_skeleton(spec, m=boxes)))
+        if "OCP" not in sys.modules:
+            # a command's first build: the skeleton and its first fit (no OCC in either) are
+            # made in a forked child, its fits on every core, while this process imports OCP,
+            # about a second of dynamic linking
+            def beside() -> tuple[CellSkeleton, TemplateFit, dict[str, float]]:
+                sk, fit, seconds = _first_fit(spec, boxes, progress, skeleton)
+                return _detached(sk), fit, seconds
+
+            pending = Beside(beside, forks=True)
         from .analysis.verify import check_brep, volume
-        from .brep.assemble import as_compound, assemble_lattice, fit_template, sample_faces
+        from .brep.assemble import as_compound, assemble_lattice, sample_faces
         from .brep.plates import add_plates
+        from .brep.template import fit_template
+        from .io.step import step_bytes
 
         if pending is not None:
-            sk = pending.result()
+            sk, fit, times = pending.result()
             sk.spec = spec
-        elif sk is None:
-            sk = build_skeleton(spec, m=boxes)
+        else:
+            sk, fit, times = _first_fit(spec, boxes, progress, skeleton)
     finally:
         if pending is not None:
             pending.cancel()
-    times["skeleton"] = time.perf_counter() - t0
     share = 1.0
     for attempt in range(1, 4):
-        t1 = time.perf_counter()
-        fit = fit_template(sk, share * CURVE_SHARE * spec.tolerance, share * SURFACE_SHARE * spec.tolerance, progress)
-        times["fit"] = times.get("fit", 0.0) + time.perf_counter() - t1
+        if attempt > 1:
+            t1 = time.perf_counter()
+            fit = fit_template(sk, share * CURVE_SHARE * spec.tolerance, share * SURFACE_SHARE * spec.tolerance,
+                               progress)
+            times["fit"] += time.perf_counter() - t1
         t1 = time.perf_counter()
         asm = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
         if not asm.solids:
@@ -235,6 +274,8 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
             lattice_volume = volume(shape)
             shape = add_plates(shape, spec.box_size, spec.plates)
             times["plates"] = times.get("plates", 0.0) + time.perf_counter() - t1
+        # the file, made on the other core while this one checks (kept only if the checks pass)
+        prepared = Beside(lambda shape=shape: step_bytes(shape, spec.describe(), _product_name(spec))) if prepare_step else None
         t2 = time.perf_counter()
         progress.step("checking validity and deviation")
         # the deviation is measured on the template cell's faces (and a few copies), which the
@@ -248,10 +289,12 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         over = (check.deviation_max or 0.0) / (DEVIATION_SHARE * spec.tolerance)
         if (abs(fit_error) <= FIT_FRACTION_ERROR and over <= 1.0) or attempt == 3:
             break
+        if prepared is not None:
+            prepared.cancel()
         # both fall about as the fit error does
         share *= max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fit_error), 1e-300), 0.8 / max(over, 1e-300)))
     poles = max((int(np.prod(cs.poles)) for cs in fit.surfaces), default=0)
-    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share, fuse_error)
+    result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share, fuse_error, prepared)
     times["total"] = time.perf_counter() - t0
     return result, sk, fit
 
@@ -453,6 +496,8 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
     spec = result.spec
     out = result.report()
     failed = result.failures()
+    if is_brep and (step is None or (failed and not force)):
+        result.discard_prepared_step()  # no STEP is written
     if failed and not force:
         if is_brep:
             raise ValidationError(f"the B-rep failed its checks ({'; '.join(failed)}); nothing written "
@@ -492,14 +537,23 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
 
 
 def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], out: dict) -> None:
-    """The B-rep as STEP with the design in its header (and FLAGGED: what failed, if forced)."""
-    from .io.step import export_step
+    """The B-rep as STEP with the design in its header (and FLAGGED: what failed, if forced);
+    the file made beside the checks if there is one (build_brep(prepare_step=True))."""
+    from .io.step import step_bytes, write_step_bytes
 
-    params = result.header_parameters()
-    if failed:
-        params["FLAGGED"] = "; ".join(failed)
     t0 = time.perf_counter()
-    size = export_step(result.occ, path, params, name=result.product_name())
+    prepared, result.prepared_step = result.prepared_step, None
+    if failed:  # the header says what failed: the file made beside does not
+        if prepared is not None:
+            prepared.cancel()
+        params = result.header_parameters()
+        params["FLAGGED"] = "; ".join(failed)
+        data = step_bytes(result.occ, params, name=result.product_name())
+    elif prepared is not None:
+        data = prepared.result()
+    else:
+        data = step_bytes(result.occ, result.header_parameters(), name=result.product_name())
+    write_step_bytes(data, path)
     out["seconds"]["step_write"] = time.perf_counter() - t0
-    out["step_bytes"] = size
+    out["step_bytes"] = len(data)
     out["output"] = str(path)

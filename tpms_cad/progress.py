@@ -8,6 +8,9 @@ from typing import Iterator
 
 from tqdm import tqdm
 
+# no monitor thread: a process with a second thread may not fork its workers (pool.Beside)
+tqdm.monitor_interval = 0
+
 
 class _NullBar:
     def update(self, n: int = 1) -> None:

@@ -8,7 +8,8 @@ fitted coefficients come back. Results are returned in item order and do not dep
 the items were split, so the geometry is the same with 1 or N workers.
 
 `Beside` runs one task in a forked child while this process does something else (a
-command's import of OCP, a second of dynamic linking, beside the skeleton, which needs no OCC).
+command's import of OCP, a second of dynamic linking, beside the skeleton and its first fit,
+which need no OCC; the child forks the fit workers of its own).
 
 TPMS_CAD_WORKERS=1 turns both off (study workers set it: their cases already fill the cores).
 """
@@ -19,6 +20,7 @@ import importlib
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import traceback
 from contextlib import contextmanager
@@ -69,9 +71,27 @@ def _worker_signals() -> None:
     """Workers die on SIGTERM (Pool.terminate sends it when the map is done) and leave Ctrl-C to
     the parent. Forked, they would inherit the CLI's SIGTERM handler, which raises like Ctrl-C:
     a worker interrupted that way inside the pool's queue lock waited forever for its feeder
-    thread, and so did the command (seen once in ~40 runs)."""
+    thread, and so did the command (seen once in ~40 runs). They also die with the process
+    that forked them: a Beside child stopped by SIGTERM cannot terminate its own fit workers,
+    which would otherwise wait on their task queue for ever."""
+    parent = os.getppid()
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
+    if os.getppid() != parent:  # it died before the request took effect
+        os._exit(1)
+
+
+def _die_with_parent() -> None:
+    """SIGTERM when the parent process ends (Linux prctl PR_SET_PDEATHSIG; elsewhere nothing)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _run(index: int):
@@ -114,7 +134,9 @@ class Beside(Generic[R]):
     started, dies without an answer (killed, out of memory) or sends one that does not pickle
     or unpickle. cancel() stops a child whose result is no longer wanted."""
 
-    def __init__(self, task: Callable[[], R]) -> None:
+    def __init__(self, task: Callable[[], R], forks: bool = False) -> None:
+        """forks: the task forks processes of its own (a daemonic child may not), so the child
+        is not daemonic: it is not stopped at this process's exit, only by cancel()."""
         self._task = task
         self._process = self._conn = None
         if not _may_fork_beside():
@@ -122,7 +144,7 @@ class Beside(Generic[R]):
         context = multiprocessing.get_context("fork")
         self._conn, child_end = context.Pipe(duplex=False)
         try:
-            self._process = context.Process(target=self._serve, args=(child_end,), daemon=True)
+            self._process = context.Process(target=self._serve, args=(child_end,), daemon=not forks)
             self._process.start()
         except OSError:  # no process to be had (EAGAIN, ENOMEM): the work is done here
             self._process = None

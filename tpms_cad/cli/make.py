@@ -60,7 +60,8 @@ def cmd_brep(args: argparse.Namespace) -> int:
     if args.command == "unitcell" and spec.cells != (1, 1, 1):
         raise InputError("unitcell builds one cell; use 'tpms-cad lattice --cells N' for more")
     check_memory(brep_memory(spec), f"a B-rep of {spec.cells_label} cells", args.force)
-    result = build_brep(spec, keep_fragments=args.keep_fragments, progress=progress)
+    result = build_brep(spec, keep_fragments=args.keep_fragments, progress=progress,
+                        prepare_step=args.output is not None)
     report = write_outputs(result, step=args.output, preview=args.preview, mesh=args.mesh, report=args.report,
                            force=args.force, progress=progress)
     if args.json:

@@ -70,6 +70,20 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
         ValidationError: OCCT could not translate the shape. OutputError: the file could not
         be written whole (nothing is left behind).
     """
+    data = step_bytes(shape, parameters, name, write_pcurves, reproducible)
+    write_step_bytes(data, path)
+    return len(data)
+
+
+def write_step_bytes(data: bytes, path: str | os.PathLike) -> None:
+    """Bytes made by step_bytes, written atomically."""
+    with atomic_output(path, "wb") as fh:
+        fh.write(data)
+
+
+def step_bytes(shape, parameters: dict | None = None, name: str | None = None, write_pcurves: bool = True,
+               reproducible: bool = True) -> bytes:
+    """The STEP file export_step writes, as bytes (the arguments are export_step's)."""
     occ = shape if isinstance(shape, TopoDS_Shape) else shape.wrapped
     for printer in Message.DefaultMessenger_s().Printers():
         printer.SetTraceLevel(Message_Gravity.Message_Fail)
@@ -99,10 +113,7 @@ def export_step(shape, path: str | os.PathLike, parameters: dict | None = None,
         for k, item in enumerate(items):
             desc.SetValue(k + 1, TCollection_HAsciiString(_ascii(item)))
         header.SetDescription(desc)
-    data = _step_text(writer)
-    with atomic_output(path, "wb") as fh:
-        fh.write(data)
-    return len(data)
+    return _step_text(writer)
 
 
 def _step_text(writer: STEPControl_Writer) -> bytes:
