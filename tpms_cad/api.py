@@ -11,6 +11,7 @@ write_outputs writes a result's files all together or none. The CLI parses, call
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import sys
@@ -222,6 +223,11 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
                 skeleton: CellSkeleton | None = None,
                 prepare_step: bool = False) -> tuple[BrepResult, CellSkeleton, TemplateFit]:
     from .brep.pool import Beside
+
+    # imported before the child is forked, so that it starts on its work at once: this process
+    # loads the same numpy, scipy and scikit-image modules for the assembly anyway
+    for module in ("cells", "template"):
+        importlib.import_module(f"{__package__}.brep.{module}")
 
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
