@@ -470,8 +470,10 @@ def test_iwp_cut_planes_keep_crossings_away_from_box_corners():
 
 
 def test_euler_characteristics_tell_disks_from_annuli_and_spheres():
-    """charts.euler_characteristics on marching-cubes pieces of known shape: a sphere cut by a
-    plane (a cap, a disk: 1), a tube's wall in a box (an annulus: 0), a whole sphere (2)."""
+    """The pieces' Euler characteristics on marching-cubes meshes of known shape: a sphere cut
+    by the box (a cap, a disk: 1), a tube's wall through the box (an annulus: 0), a whole
+    sphere (2); counted from the vertices on the box's faces (what surface_pieces uses) as by
+    counting the edges one by one."""
     from skimage.measure import marching_cubes
 
     from tpms_cad.brep.charts import _components, euler_characteristics
@@ -481,15 +483,41 @@ def test_euler_characteristics_tell_disks_from_annuli_and_spheres():
 
     def pieces(field, level):
         verts, faces, _, _ = marching_cubes(field, level)
-        labels = _components([(verts, faces)])[0]
-        return sorted(euler_characteristics(labels, faces).tolist())
+        on_face = np.any((verts == 0) | (verts == np.array(field.shape) - 1), axis=1)
+        labels, chi = _components([(verts, faces, on_face)])[0]
+        exact = euler_characteristics(labels, faces)
+        assert np.all(chi <= exact)  # never more than the edges' count
+        return sorted(exact.tolist()), sorted(chi.tolist())
 
     sphere = x * x + y * y + z * z
-    assert pieces(sphere, 0.5) == [2]
-    assert pieces(sphere[:, :, 25:], 0.5) == [1]  # the cap above z = 0.25
-    assert pieces(x * x + y * y, 0.3) == [0]  # a tube through the box
+    assert pieces(sphere, 0.5) == ([2], [2])
+    assert pieces(sphere[:, :, 25:], 0.5) == ([1], [1])  # the cap above z = 0.25
+    assert pieces(x * x + y * y, 0.3) == ([0], [0])  # a tube through the box
     # two pieces at once: a whole small sphere, and half of one cut by the box's face x = 1
-    assert pieces(np.minimum(sphere - 0.1, (x - 1.0) ** 2 + y * y + z * z - 0.04), 0.0) == [1, 2]
+    # (samples on that face at the level: vertices on the face inside the piece)
+    assert pieces(np.minimum(sphere - 0.1, (x - 1.0) ** 2 + y * y + z * z - 0.04), 0.0) == ([1, 2], [0, 2])
+    assert pieces(np.minimum(sphere - 0.1, (x - 1.0) ** 2 + y * y + z * z - 0.041), 0.0) == ([1, 2], [1, 2])
+
+
+def test_the_boxes_pieces_have_the_euler_characteristic_of_their_edges():
+    """The count from boundary vertices holds on real cells: every piece of every box of the
+    diamond and I-WP cells (and of the I-WP's refused plane set) as counted edge by edge."""
+    from tpms_cad.brep.cells import sample_lattice
+    from tpms_cad.brep.charts import _box_meshes, _components, euler_characteristics
+    from tpms_cad.brep.planes import cut_planes
+    from tpms_cad.brep.topology import CellSkeleton
+
+    checked = 0
+    for name, which in [("diamond", 0), ("iwp", 1), ("iwp", 3)]:
+        spec = make_spec(name, porosity=0.7)
+        n = 120 if name == "diamond" else 192
+        planes = np.array([int(round(f * n)) for f in cut_planes(spec)[which]] + [n])
+        sk = CellSkeleton(spec, planes, spec.network.levels(spec.level), spec.network.signs())
+        meshes = _box_meshes(sk, sample_lattice(spec, n), list(np.ndindex(sk.m, sk.m, sk.m)))
+        for (_, _, v, f, on), (labels, chi) in zip(meshes, _components([(v, f, on) for _, _, v, f, on in meshes])):
+            assert euler_characteristics(labels, f).tolist() == chi.tolist()
+            checked += len(chi)
+    assert checked > 500
 
 
 def test_a_plane_set_with_an_annulus_is_refused_before_curves_are_traced():

@@ -39,28 +39,48 @@ def _box_uses(sk: CellSkeleton, box, level: int) -> list[tuple[Use, VertexRef, V
 
 
 def _box_meshes(sk: CellSkeleton, samples: np.ndarray, boxes) -> list[tuple]:
-    """(box, level, vertices, faces) of every box and level the surface crosses."""
+    """(box, level, vertices, faces, whether each vertex lies on the box's faces) of every box
+    and level the surface crosses. Marching cubes runs in sample units, where a vertex on a
+    box face has that face's coordinate exactly; scaled as skimage scales with `spacing`."""
     meshes = []
+    scale = np.r_[(sk.delta,) * 3]
     for box in boxes:
         ii = [sk.span(box[a]) for a in range(3)]
         block = samples[np.ix_(*ii)]
         origin = np.array([sk.node(k) for k in box])
+        last = np.array(block.shape) - 1
         for li, s in enumerate(sk.levels):
             if block.min() < s < block.max():
-                verts, faces, _, _ = marching_cubes(block, s, spacing=(sk.delta,) * 3)
-                meshes.append((box, li, verts + origin, faces))
+                verts, faces, _, _ = marching_cubes(block, s)
+                on_face = np.any((verts == 0) | (verts == last), axis=1)
+                meshes.append((box, li, verts * scale + origin, faces, on_face))
     return meshes
 
 
 def euler_characteristics(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """V - E + F of each connected piece of a triangle mesh (vertex labels 0, 1, ...): 1 for a
-    disk, 0 for an annulus, 2 for a closed sphere."""
+    disk, 0 for an annulus, 2 for a closed sphere. (The edges counted one by one: the
+    reference for the count from boundary vertices that surface_pieces uses.)"""
     a = faces.astype(np.int64).ravel()
     b = faces[:, [1, 2, 0]].astype(np.int64).ravel()
-    first = np.unique(np.minimum(a, b) * len(labels) + np.maximum(a, b)) // len(labels)  # an end of each edge
+    keys = np.sort(np.minimum(a, b) * len(labels) + np.maximum(a, b))
+    first = keys[np.concatenate([[True], keys[1:] != keys[:-1]])] // len(labels)  # an end of each edge
     count = int(labels.max()) + 1
     return (np.bincount(labels, minlength=count) - np.bincount(labels[first], minlength=count)
             + np.bincount(labels[faces[:, 0]], minlength=count))
+
+
+def boundary_euler_characteristics(labels: np.ndarray, faces: np.ndarray, on_face: np.ndarray) -> np.ndarray:
+    """euler_characteristics of the pieces of a box's marching-cubes mesh without counting
+    edges (sorting them cost the I-WP cell's skeleton 0.25 s): the mesh's boundary runs along
+    the box's faces, every edge lies in two triangles except one per boundary vertex
+    (2E = 3F + B), and V - E + F = V - F/2 - B/2. B counts the vertices on the box's faces,
+    which may hold more than the boundary's (where a sample lies at the level): the count is
+    then too small, never too large, so a piece it calls a disk has at least a disk's
+    characteristic (find_charts refuses a closed piece: it has no loop)."""
+    count = int(labels.max()) + 1
+    return (np.bincount(labels, minlength=count) - 0.5 * np.bincount(labels[faces[:, 0]], minlength=count)
+            - 0.5 * np.bincount(labels[on_face], minlength=count))
 
 
 def surface_pieces(sk: CellSkeleton, samples: np.ndarray) -> dict[tuple, list[tuple]]:
@@ -73,11 +93,12 @@ def surface_pieces(sk: CellSkeleton, samples: np.ndarray) -> dict[tuple, list[tu
     pieces: dict[tuple, list[tuple]] = {}
     for slab in range(m):
         meshes = _box_meshes(sk, samples, [(slab, j, k) for j in range(m) for k in range(m)])
-        for (box, li, verts, faces), labels in zip(meshes, _components([(v, f) for _, _, v, f in meshes])):
-            chi = euler_characteristics(labels, faces)
+        for (box, li, verts, faces, _), (labels, chi) in zip(meshes, _components([(v, f, on) for _, _, v, f, on in meshes])):
+            if np.any(chi != 1):  # counted edge by edge (a sample at the level can put a vertex
+                chi = euler_characteristics(labels, faces)  # on a box face that is not on the boundary)
             if np.any(chi != 1):
                 raise ValidationError(f"box {box} level {li}: a surface piece that is not a disk (Euler "
-                                      f"characteristic {int(chi[chi != 1][0])}); " + MORE_BOXES)
+                                      f"characteristic {chi[chi != 1][0]:g}); " + MORE_BOXES)
             pieces.setdefault(box, []).append((li, verts, faces, labels))
     return pieces
 
@@ -144,23 +165,29 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
     return w
 
 
-def _components(meshes: list[tuple[np.ndarray, np.ndarray]]) -> list[np.ndarray]:
-    """Connected-component labels (0, 1, ...) of each (vertices, faces) mesh's vertices: one graph of all the
-    meshes side by side, so scipy is called once per slab, not once per box and level (659
-    calls took 0.6 s on the I-WP cell)."""
+def _components(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Of each (vertices, faces, vertices on the box's faces) mesh: its vertices' piece labels
+    (0, 1, ...) and each piece's Euler characteristic. One graph of all the meshes side by
+    side, so scipy is called once per slab, not once per box and level (659 calls took 0.6 s
+    on the I-WP cell)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     if not meshes:
         return []
-    sizes = np.array([len(verts) for verts, _ in meshes])
+    sizes = np.array([len(verts) for verts, _, _ in meshes])
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    faces = np.concatenate([tri + start for (_, tri), start in zip(meshes, starts)])
+    faces = np.concatenate([tri + start for (_, tri, _), start in zip(meshes, starts)])
     i = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
     j = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
     total = int(sizes.sum())
     labels = connected_components(coo_matrix((np.ones(len(i)), (i, j)), shape=(total, total)), directed=False)[1]
-    return [np.unique(part, return_inverse=True)[1].reshape(-1) for part in np.split(labels, starts[1:])]
+    chi = boundary_euler_characteristics(labels, faces, np.concatenate([on for _, _, on in meshes]))
+    out = []
+    for part in np.split(labels, starts[1:]):
+        ids, local = np.unique(part, return_inverse=True)
+        out.append((local.reshape(-1), chi[ids]))
+    return out
 
 
 # --- caps on the outer faces ------------------------------------------------------------------
