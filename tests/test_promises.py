@@ -45,10 +45,13 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     file made beside does not have."""
     import multiprocessing
 
+    from tpms_cad import occtools
     from tpms_cad.brep import pool
 
     monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
     monkeypatch.setattr(pool.threading, "active_count", lambda: 1)  # pytest-xdist runs threads here
+    monkeypatch.setattr(occtools, "occt_threads", lambda: False)  # OCCT's thread pool stays unstarted
+    monkeypatch.setattr(occtools, "_THREADS_STARTED_IN", None)
     spec = make_spec("primitive", porosity=0.7)
     result = api.build_brep(spec, prepare_step=True)
     assert result.prepared_step is not None and result.prepared_step._process is not None  # made beside
@@ -66,6 +69,10 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     forced = api.build_brep(spec, prepare_step=True)
     api.write_outputs(forced, step=tmp_path / "forced.step", force=True)
     assert "FLAGGED=" in (tmp_path / "forced.step").read_text() and multiprocessing.active_children() == []
+    # where OCCT may have started its thread pool (a refit, after a check), no child is forked
+    monkeypatch.undo()
+    monkeypatch.setattr(occtools, "_THREADS_STARTED_IN", os.getpid())
+    assert api.build_brep(spec, prepare_step=True).prepared_step is None
 
 
 def test_stl_whose_mesh_fails_its_check_writes_nothing(tmp_path, monkeypatch):

@@ -251,6 +251,7 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         from .brep.plates import add_plates
         from .brep.template import fit_template
         from .io.step import step_bytes
+        from .occtools import may_have_occt_threads
 
         if pending is not None:
             sk, fit, times = pending.result()
@@ -280,8 +281,11 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
             lattice_volume = volume(shape)
             shape = add_plates(shape, spec.box_size, spec.plates)
             times["plates"] = times.get("plates", 0.0) + time.perf_counter() - t1
-        # the file, made on the other core while this one checks (kept only if the checks pass)
-        prepared = Beside(lambda shape=shape: step_bytes(shape, spec.describe(), _product_name(spec))) if prepare_step else None
+        # the file, made on the other core while this one checks (kept only if the checks pass);
+        # not after OCCT may have started its thread pool here (a refit): see occtools.occt_threads
+        prepared = None
+        if prepare_step and not may_have_occt_threads():
+            prepared = Beside(lambda shape=shape: step_bytes(shape, spec.describe(), _product_name(spec)))
         t2 = time.perf_counter()
         progress.step("checking validity and deviation")
         # the deviation is measured on the template cell's faces (and a few copies), which the

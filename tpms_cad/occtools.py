@@ -106,6 +106,12 @@ def occt_threads() -> bool:
     return _THREADS_STARTED_IN == os.getpid()
 
 
+def may_have_occt_threads() -> bool:
+    """Whether OCCT may have started its thread pool in this process or before a fork: a
+    child forked now must not use OCCT where it might ask that pool for work."""
+    return _THREADS_STARTED_IN is not None
+
+
 def mesh_faces(shape: TopoDS_Shape, deflection: float, angle: float) -> None:
     """BRepMesh every face of shape (linear deflection, angular in radians), on OCCT's threads
     (all cores) where occt_threads() allows. Each face is meshed on its own: the nodes and
