@@ -633,6 +633,25 @@ def test_a_loop_uses_a_run_once_however_it_starts_and_walks():
     assert builder._elements([shifted], (1, 0, 0)) == [forward]
 
 
+def test_the_direct_cholesky_solve_is_scipys_to_the_bit():
+    """fit.cholesky_solve calls LAPACK's potrf and potrs as scipy's cho_factor and cho_solve
+    do, without their wrappers: the same numbers (the B-rep's bytes must not move), and
+    LinAlgError for a matrix that is not positive definite (runs.py takes it as a form that
+    does not fit)."""
+    from scipy.linalg import cho_factor, cho_solve
+
+    from tpms_cad.brep.fit import cholesky_solve
+
+    rng = np.random.default_rng(7)
+    for n in (3, 17, 120):
+        A = rng.normal(size=(3 * n, n))
+        normal = A.T @ A
+        for rhs in (rng.normal(size=n), rng.normal(size=(n, 3))):
+            assert np.array_equal(cholesky_solve(normal, rhs), cho_solve(cho_factor(normal), rhs))
+    with pytest.raises(np.linalg.LinAlgError):
+        cholesky_solve(np.array([[1.0, 2.0], [2.0, 1.0]]), np.ones(2))
+
+
 def test_height_fit_solves_the_stacked_least_squares():
     """fit.height_coef (normal equations with the cached roughness matrix) gives the
     coefficients of the stacked problem [A; w Du; w Dv] c = [h; 0; 0] it replaced."""

@@ -15,7 +15,7 @@ from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.interpolate import BSpline, NdBSpline
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import LinAlgError, get_lapack_funcs
 
 DEGREE = 3
 
@@ -119,10 +119,27 @@ class HeightSpline:
         return s(uv), np.stack([s(uv, nu=(1, 0)), s(uv, nu=(0, 1))], axis=1)
 
 
+_POTRF, _POTRS = get_lapack_funcs(("potrf", "potrs"), (np.zeros((1, 1)),))  # float64
+
+
+def cholesky_solve(normal: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """x with normal x = rhs (normal symmetric positive definite): scipy's
+    cho_solve(cho_factor(normal), rhs), the same LAPACK routines on the same arguments and so
+    the same numbers, without its checks and array-API wrapper (0.08 ms a call, 7,700 calls in
+    an I-WP cell's fits). Raises LinAlgError when normal is not positive definite."""
+    c, info = _POTRF(normal, lower=False, overwrite_a=False, clean=False)
+    if info != 0:
+        raise LinAlgError(f"Cholesky factorization failed (LAPACK potrf info {info})")
+    x, info = _POTRS(c, rhs, lower=False, overwrite_b=False)
+    if info != 0:
+        raise LinAlgError(f"Cholesky solve failed (LAPACK potrs info {info})")
+    return x
+
+
 def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Normal equations by Cholesky: B-spline Gram matrices are well conditioned, and this is
     ~30x faster than an SVD for the hundreds of small fits a cell needs."""
-    return cho_solve(cho_factor(A.T @ A), A.T @ rhs)
+    return cholesky_solve(A.T @ A, A.T @ rhs)
 
 
 @lru_cache(maxsize=None)
@@ -141,7 +158,7 @@ def height_coef(Bu: np.ndarray, Bv: np.ndarray, h: np.ndarray, smoothing: float 
     nu, nv = Bu.shape[1], Bv.shape[1]
     A = (Bu[:, :, None] * Bv[:, None, :]).reshape(len(h), nu * nv)
     normal = A.T @ A + (smoothing * len(h) / (nu * nv)) * _roughness(nu, nv)
-    return cho_solve(cho_factor(normal), A.T @ h).reshape(nu, nv)
+    return cholesky_solve(normal, A.T @ h).reshape(nu, nv)
 
 
 def tensor_values(Bu: np.ndarray, coef: np.ndarray, Bv: np.ndarray) -> np.ndarray:
