@@ -6,7 +6,8 @@
 
 Every case is `tpms-cad unitcell|lattice ... --json --quiet -o case.step` in a fresh process,
 timed from its start (Python start-up, imports and the level solve included) to its exit; its
-peak RSS is that process's own (one case at a time, in a worker process of its own). Writes
+peak memory is the largest sum of the proportional set sizes of the command and the processes it
+forks (budget.run_measured; one case at a time, in a worker process of its own). Writes
 docs/benchmarks.md, which the README quotes. Speed and size targets live here, not in tests.
 """
 
@@ -16,7 +17,6 @@ import argparse
 import json
 import os
 import platform
-import resource
 import subprocess
 import sys
 import tempfile
@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from tpms_cad import __version__  # noqa: E402
+from tpms_cad.budget import run_measured  # noqa: E402
 
 CLI = [sys.executable, "-m", "tpms_cad.cli"]
 REPEATS = 3  # unit cells: the median of this many runs
@@ -51,9 +52,9 @@ def run_fill(case: tuple[str, list[str]]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "case.step")
         t0 = time.perf_counter()
-        proc = subprocess.run(CLI + ["fill", *fill_args, "--json", "-q", "-o", out], capture_output=True, text=True)
+        proc, peak = run_measured(CLI + ["fill", *fill_args, "--json", "-q", "-o", out])
         wall = time.perf_counter() - t0
-        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        peak /= 1e6
         row = {"label": label, "command": "tpms-cad fill " + " ".join(fill_args) + " -o case.step", "wall_s": wall,
                "peak_mb": peak, "ok": proc.returncode == 0}
         if not row["ok"]:
@@ -77,7 +78,7 @@ def run_fill(case: tuple[str, list[str]]) -> dict:
 
 def _fill_table(rows: list[dict]) -> list[str]:
     lines = ["| body and lattice | wall (s) | lattice / booleans / checks (s) | STEP (MB) | faces | porosity in body "
-             "| dropped pieces | checks pass | peak RSS (MB) | gmsh: tets, min SICN (s) |",
+             "| dropped pieces | checks pass | peak memory (MB) | gmsh: tets, min SICN (s) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if not r["ok"]:
@@ -92,7 +93,8 @@ def _fill_table(rows: list[dict]) -> list[str]:
 
 
 def run_case(case: tuple[str, float, int, float | None]) -> dict:
-    """One command in a child process (this worker runs only it, so RUSAGE_CHILDREN is its own)."""
+    """One command in a child process; its peak memory is budget.run_measured's (the PSS of the
+    command and its own children, summed)."""
     name, porosity, cells, tolerance = case
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "case.step")
@@ -100,14 +102,15 @@ def run_case(case: tuple[str, float, int, float | None]) -> dict:
         cmd += ["--type", name, "--porosity", str(porosity), "--json", "--quiet", "-o", out]
         if tolerance is not None:
             cmd += ["--tolerance", f"{tolerance:g}"]
-        walls = []
+        walls, peaks = [], []
         for _ in range(REPEATS if cells == 1 else 1):  # a cell's few seconds vary by +-15 % here
             t0 = time.perf_counter()
-            proc = subprocess.run(CLI + cmd, capture_output=True, text=True)
+            proc, peak = run_measured(CLI + cmd)
             walls.append(time.perf_counter() - t0)
+            peaks.append(peak / 1e6)
         wall = sorted(walls)[len(walls) // 2]
+        peak = max(peaks)
         size = os.path.getsize(out) if os.path.exists(out) else 0
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     row = {"type": name, "porosity": porosity, "cells": cells, "tolerance": tolerance, "wall_s": wall,
            "peak_mb": peak, "step_mb": size / 1e6, "ok": proc.returncode == 0,
            "command": "tpms-cad " + " ".join(cmd[:-2] + ["-o", "case.step"])}
@@ -128,7 +131,7 @@ def run_case(case: tuple[str, float, int, float | None]) -> dict:
 def _table(rows: list[dict], tolerance_column: bool) -> list[str]:
     head = "| type | cells | " + ("tolerance / L | " if tolerance_column else "") + \
            "wall (s) | STEP (MB) | faces (B-spline + planar) | max deviation / L | max edge tol / L " \
-           "| VF error | all checks pass | peak RSS (MB) |"
+           "| VF error | all checks pass | peak memory (MB) |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         tol = f"{r['tolerance']:.0e} | " if tolerance_column else ""
@@ -180,7 +183,7 @@ def main() -> None:
         "Each row is one command as a user types it (`tpms-cad unitcell ...` or `tpms-cad lattice --cells N ...`,",
         f"porosity {args.porosity}, 1 mm cells, STEP written), timed from process start to exit: Python start-up,",
         "imports, the level solve, the B-rep build, every check (validity, free edges, volume, deviation) and",
-        "the STEP write. Peak RSS is the command's own process. Deviation and edge tolerance are relative to",
+        "the STEP write. Peak memory is the summed PSS of the command and the processes it forks. Deviation and edge tolerance are relative to",
         "the cell size L; the default tolerance is 1e-3 L.",
         "",
     ]

@@ -6,7 +6,6 @@ the whole process or the exit path is what is tested."""
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -234,10 +233,7 @@ def test_the_memory_estimate_is_within_2x_of_the_measured_peak(argv, model, spec
     from tpms_cad import budget
 
     estimate = getattr(budget, model)(make_spec(**spec), *extra)
-    probe = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, capture_output=True); "
-             "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024)")
-    r = subprocess.run([sys.executable, "-c", probe, *EXE, *[a.format(tmp_path) for a in argv], "-q"],
-                       capture_output=True, text=True, timeout=600, env=user_environment())
+    r, peak = budget.run_measured([*EXE, *[a.format(tmp_path) for a in argv], "-q"], timeout=600,
+                                  env=user_environment())
     assert r.returncode == 0, r.stderr
-    peak = float(r.stdout.strip())
     assert 0.5 < estimate / peak < 2.0, (estimate, peak)

@@ -8,6 +8,9 @@ benchmark cases in docs/memory.md; each estimate is within 2x of the measured pe
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import threading
 
 import numpy as np
 
@@ -104,3 +107,66 @@ def fea_memory(dofs: float, order: int = 2) -> float:
     """Peak bytes of `fea` (whole command) for a solve of that many unknowns: the assembled
     matrix and the solver's hierarchy grow with the unknowns (fitted on docs/fea_grid.md's rows)."""
     return FEA_BASE_BYTES + FEA_BYTES_PER_DOF[order] * dofs
+
+
+def _tree(pid: int) -> list[int]:
+    """pid and its descendants (Linux /proc)."""
+    out = [pid]
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            children = fh.read().split()
+    except OSError:
+        return out
+    for child in children:
+        out += _tree(int(child))
+    return out
+
+
+def _pss(pid: int) -> int:
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as fh:
+            for line in fh:
+                if line.startswith("Pss:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def run_measured(argv: list[str], interval: float = 0.05, timeout: float | None = None,
+                 **kwargs) -> tuple[subprocess.CompletedProcess, float]:
+    """Run a command (Popen's keyword arguments; output captured, killed after `timeout` s as
+    subprocess.run does, raising TimeoutExpired); return its result
+    and its peak memory in bytes: the largest sum, sampled every `interval` s, of the
+    proportional set sizes (PSS) of the process and its descendants. A command forks (the
+    STEP file is made beside the checks, the fits on every core); forked processes share
+    pages, which PSS counts once in all, where adding their resident sets would count them
+    twice and the largest one alone misses the others. What the estimates here are checked
+    against. Where /proc has no smaps_rollup (not Linux), ru_maxrss of the largest process."""
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+    peak = 0
+    done = threading.Event()
+
+    def sample() -> None:
+        nonlocal peak
+        while not done.is_set():
+            peak = max(peak, sum(_pss(pid) for pid in _tree(proc.pid)))
+            done.wait(interval)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        raise
+    finally:
+        done.set()
+        sampler.join()
+    if not peak:
+        import resource
+
+        scale = 1 if sys.platform == "darwin" else 1024  # bytes on macOS, kB on Linux
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * scale
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err), float(peak)

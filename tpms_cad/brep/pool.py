@@ -82,6 +82,18 @@ def _worker_signals() -> None:
         os._exit(1)
 
 
+def _first_to_go() -> None:
+    """Ask the kernel's out-of-memory killer to take this process first (Linux oom_score_adj):
+    a Beside child that is killed leaves its parent to do the work itself (Beside.result),
+    where the parent, killed first, would end the command. A lattice's STEP file made beside
+    the checks adds a second process's memory at the peak (6x6x6 I-WP: 5.9 GB in all)."""
+    try:
+        with open("/proc/self/oom_score_adj", "w") as fh:
+            fh.write("1000")
+    except OSError:
+        pass
+
+
 def _die_with_parent() -> None:
     """SIGTERM when the parent process ends (Linux prctl PR_SET_PDEATHSIG; elsewhere nothing)."""
     if not sys.platform.startswith("linux"):
@@ -154,6 +166,7 @@ class Beside(Generic[R]):
 
     def _serve(self, conn) -> None:
         _worker_signals()
+        _first_to_go()
         try:
             answer = ("value", self._task())
         except BaseException as exc:  # handed to the parent, with where it was raised
