@@ -20,7 +20,7 @@ from .spec import LatticeSpec
 STL_BASE_BYTES = 200e6  # Python, numpy, scikit-image, trimesh loaded
 STL_BYTES_PER_TRIANGLE = 1.1e3  # marching cubes, trimesh's processing and splitting, STL bytes
 BREP_BASE_BYTES = 400e6  # OCC loaded, one cell's skeleton and fits
-BREP_BYTES_PER_CELL = 12e6  # a cell's OCC faces, pcurves, check triangulation, STEP text
+BREP_BYTES_PER_CELL = 18e6  # a cell's OCC faces, pcurves, check triangulation; its STEP text, made beside the checks
 GMSH_BASE_BYTES = 385e6  # gmsh and OCC loaded, the STEP imported
 GMSH_BYTES_PER_TET = 0.8e3  # gmsh's tets with their nodes, qualities, the written file
 GMSH_BYTES_PER_TRIANGLE = 1e3  # the surface mesh the volume is grown from
