@@ -133,7 +133,7 @@ def _pss(pid: int) -> int:
     return 0
 
 
-def run_measured(argv: list[str], interval: float = 0.05, timeout: float | None = None,
+def run_measured(argv: list[str], interval: float = 0.5, timeout: float | None = None,
                  **kwargs) -> tuple[subprocess.CompletedProcess, float]:
     """Run a command (Popen's keyword arguments; output captured, killed after `timeout` s as
     subprocess.run does, raising TimeoutExpired); return its result
@@ -142,7 +142,10 @@ def run_measured(argv: list[str], interval: float = 0.05, timeout: float | None 
     STEP file is made beside the checks, the fits on every core); forked processes share
     pages, which PSS counts once in all, where adding their resident sets would count them
     twice and the largest one alone misses the others. What the estimates here are checked
-    against. Where /proc has no smaps_rollup (not Linux), ru_maxrss of the largest process."""
+    against. Reading smaps_rollup walks the process's page tables: sampled every 0.05 s it
+    slowed a 4x4x4 gyroid command by 13 %, every 0.5 s by nothing measurable, and the two peaks
+    agreed within 1 % (0.2 s too). Where /proc has no smaps_rollup (not Linux), ru_maxrss of the
+    largest process."""
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
     peak = 0
     done = threading.Event()
