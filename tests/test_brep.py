@@ -289,6 +289,8 @@ def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch)
     assert Beside(os.getpid).result() != here  # it ran in another process
     if os.path.exists("/proc/self/oom_score_adj"):  # the out-of-memory killer takes the child first
         assert Beside(lambda: open("/proc/self/oom_score_adj").read().strip()).result() == "1000"
+        here_adj = open("/proc/self/oom_score_adj").read().strip()  # not for one that forks a pool:
+        assert Beside(lambda: open("/proc/self/oom_score_adj").read().strip(), forks=True).result() == here_adj
     pid, values = Beside(lambda: (os.getpid(), np.arange(5.0))).result()
     assert pid != here and values.tolist() == [0, 1, 2, 3, 4]
 

@@ -43,6 +43,7 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     child while the checks run. What is written is the file made after the checks; a failed
     check stops the child and writes nothing; --force writes the flagged header, which the
     file made beside does not have."""
+    import gc
     import multiprocessing
 
     from tpms_cad import occtools
@@ -60,6 +61,7 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     api.write_outputs(api.build_brep(spec), step=tmp_path / "after.step")
     assert (tmp_path / "beside.step").read_bytes() == (tmp_path / "after.step").read_bytes()
 
+    share = api.SURFACE_SHARE
     monkeypatch.setattr(api, "SURFACE_SHARE", 1e4)  # the check fails, on every fit
     failed = api.build_brep(spec, prepare_step=True)
     assert failed.failures() and failed.prepared_step is not None
@@ -69,6 +71,16 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     forced = api.build_brep(spec, prepare_step=True)
     api.write_outputs(forced, step=tmp_path / "forced.step", force=True)
     assert "FLAGGED=" in (tmp_path / "forced.step").read_text() and multiprocessing.active_children() == []
+    # an output that does not fit, or a result dropped unwritten: the child is stopped
+    monkeypatch.setattr(api, "SURFACE_SHARE", share)
+    with pytest.raises(api.InputError):
+        api.write_outputs(api.build_brep(spec, prepare_step=True), stl=tmp_path / "x.stl")
+    assert multiprocessing.active_children() == []
+    dropped = api.build_brep(spec, prepare_step=True)
+    assert dropped.prepared_step._process is not None
+    del dropped
+    gc.collect()
+    assert multiprocessing.active_children() == []
     # where OCCT may have started its thread pool (a refit, after a check), no child is forked
     monkeypatch.undo()
     monkeypatch.setattr(occtools, "_THREADS_STARTED_IN", os.getpid())

@@ -16,6 +16,7 @@ import json
 import os
 import sys
 import time
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -63,8 +64,9 @@ class BrepResult:
     fit_attempts: int = 1  # fits of the cell (more when the check cut the shares; times add up)
     fit_share: float = 1.0  # the share multiplier the result was fitted with
     fuse_volume_error: float | None = None  # with plates: V(fused) / (V(lattice) + V(plates)) - 1
-    # the STEP file being made in a forked child while the checks ran (build_brep(prepare_step=True))
-    prepared_step: Beside[bytes] | None = field(default=None, repr=False, compare=False)
+    # the STEP file (bytes, seconds) being made in a forked child while the checks ran
+    # (build_brep(prepare_step=True))
+    prepared_step: Beside[tuple[bytes, float]] | None = field(default=None, repr=False, compare=False)
 
     @property
     def shape(self) -> Solid | Compound:
@@ -99,7 +101,7 @@ class BrepResult:
 
     def header_parameters(self) -> dict:
         """What the STEP header records (tpms-cad check reads it back)."""
-        return self.spec.describe()
+        return _header_parameters(self.spec)
 
     def product_name(self) -> str:
         return _product_name(self.spec)
@@ -147,8 +149,10 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         skeleton: the cell's skeleton already built for this spec (it may differ only in its
             cell counts: a fill plans with one), so it is not built again.
         prepare_step: make the STEP file in a forked child while the checks run, for
-            write_outputs(step=...) to take (a 2x2x2 diamond's checks and STEP text took 1.5 s
-            each, one after the other); without a second core it is made when written.
+            write_outputs(step=...) to take (a 2x2x2 diamond's checks took 1.5 s and its STEP
+            text 1.6 s, one after the other). Made so only without threads of OCCT's in this
+            process (a build after the first, and a refit, follow a check that may have started
+            them: see occtools.occt_threads) and with a second core; else when written.
     Returns:
         BrepResult: the OCC shape, everything measured, failures() (empty when it passed).
     Raises:
@@ -219,6 +223,19 @@ def _product_name(spec: LatticeSpec) -> str:
     return f"tpms {spec.surface.name} {spec.network} {spec.cells_label}"
 
 
+def _header_parameters(spec: LatticeSpec) -> dict:
+    return spec.describe()
+
+
+def _step_file(shape: TopoDS_Shape, spec: LatticeSpec) -> tuple[bytes, float]:
+    """The STEP file of a body that passes its checks, and the seconds it took to make."""
+    from .io.step import step_bytes
+
+    t0 = time.perf_counter()
+    data = step_bytes(shape, _header_parameters(spec), _product_name(spec))
+    return data, time.perf_counter() - t0
+
+
 def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress,
                 skeleton: CellSkeleton | None = None,
                 prepare_step: bool = False) -> tuple[BrepResult, CellSkeleton, TemplateFit]:
@@ -250,7 +267,6 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         from .brep.assemble import as_compound, assemble_lattice, sample_faces
         from .brep.plates import add_plates
         from .brep.template import fit_template
-        from .io.step import step_bytes
         from .occtools import may_have_occt_threads
 
         if pending is not None:
@@ -285,13 +301,18 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         # not after OCCT may have started its thread pool here (a refit): see occtools.occt_threads
         prepared = None
         if prepare_step and not may_have_occt_threads():
-            prepared = Beside(lambda shape=shape: step_bytes(shape, spec.describe(), _product_name(spec)))
+            prepared = Beside(lambda shape=shape: _step_file(shape, spec))
         t2 = time.perf_counter()
         progress.step("checking validity and deviation")
         # the deviation is measured on the template cell's faces (and a few copies), which the
         # plates' fuse leaves as they are; validity, free edges and volume on the whole body
-        check = check_brep(shape, spec.surface, spec.cell_size, sk.levels, caps=spec.cap_planes,
-                           sample=sample_faces(asm, spec.cells))
+        try:
+            check = check_brep(shape, spec.surface, spec.cell_size, sk.levels, caps=spec.cap_planes,
+                               sample=sample_faces(asm, spec.cells))
+        except BaseException:
+            if prepared is not None:
+                prepared.cancel()
+            raise
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
         if spec.plates:
             fuse_error = check.volume / (lattice_volume + spec.plates_volume) - 1.0
@@ -305,6 +326,8 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         share *= max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fit_error), 1e-300), 0.8 / max(over, 1e-300)))
     poles = max((int(np.prod(cs.poles)) for cs in fit.surfaces), default=0)
     result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share, fuse_error, prepared)
+    if prepared is not None:  # a result dropped unwritten stops its child
+        weakref.finalize(result, prepared.cancel)
     times["total"] = time.perf_counter() - t0
     return result, sk, fit
 
@@ -493,6 +516,20 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
         ValidationError: the result failed its checks and force is False; nothing is written.
         InputError: an output that does not fit the result (stl= for a B-rep, step= for a mesh).
     """
+    try:
+        return _write_outputs(result, step=step, stl=stl, ascii=ascii, preview=preview, preview_title=preview_title,
+                              preview_px=preview_px, mesh=mesh, report=report, force=force, progress=progress)
+    finally:
+        if isinstance(result, BrepResult):
+            result.discard_prepared_step()  # written by then, or not going to be
+
+
+def _write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | None = None,
+                   stl: str | os.PathLike | None = None, ascii: bool = False,
+                   preview: str | os.PathLike | None = None, preview_title: str | None = None,
+                   preview_px: int = 800, mesh: str | os.PathLike | None = None,
+                   report: str | os.PathLike | None = None, force: bool = False,
+                   progress: Progress | None = None) -> dict:
     from .io.files import atomic_output, check_outputs, staged_outputs, staged_path
 
     progress = progress or Progress.quiet()
@@ -506,8 +543,6 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
     spec = result.spec
     out = result.report()
     failed = result.failures()
-    if is_brep and (step is None or (failed and not force)):
-        result.discard_prepared_step()  # no STEP is written
     if failed and not force:
         if is_brep:
             raise ValidationError(f"the B-rep failed its checks ({'; '.join(failed)}); nothing written "
@@ -548,7 +583,9 @@ def write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | N
 
 def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], out: dict) -> None:
     """The B-rep as STEP with the design in its header (and FLAGGED: what failed, if forced);
-    the file made beside the checks if there is one (build_brep(prepare_step=True))."""
+    the file made beside the checks if there is one (build_brep(prepare_step=True)).
+    seconds: step_write is this process's part (the wait for the file made beside, or making
+    it, and writing it), step_beside the forked child's making of it."""
     from .io.step import step_bytes, write_step_bytes
 
     t0 = time.perf_counter()
@@ -560,9 +597,9 @@ def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], 
         params["FLAGGED"] = "; ".join(failed)
         data = step_bytes(result.occ, params, name=result.product_name())
     elif prepared is not None:
-        data = prepared.result()
+        data, out["seconds"]["step_beside"] = prepared.result()
     else:
-        data = step_bytes(result.occ, result.header_parameters(), name=result.product_name())
+        data, _ = _step_file(result.occ, result.spec)
     write_step_bytes(data, path)
     out["seconds"]["step_write"] = time.perf_counter() - t0
     out["step_bytes"] = len(data)

@@ -1,8 +1,9 @@
 """Memory estimates made from the inputs before any work, so a run that cannot fit is refused
 with its estimate and the limit (not killed, or swapping, an hour later).
 
-The coefficients are measured peaks (/usr/bin/time -v, maximum resident set) over the
-benchmark cases in docs/memory.md; each estimate is within 2x of the measured peak there.
+The coefficients are measured peaks over the benchmark cases in docs/memory.md (maximum
+resident set; for unitcell and lattice, which fork, the summed PSS of run_measured); each
+estimate is within 2x of the measured peak there.
 """
 
 from __future__ import annotations
@@ -110,15 +111,20 @@ def fea_memory(dofs: float, order: int = 2) -> float:
 
 
 def _tree(pid: int) -> list[int]:
-    """pid and its descendants (Linux /proc)."""
+    """pid and its descendants (Linux /proc: the children forked by each of its threads)."""
     out = [pid]
     try:
-        with open(f"/proc/{pid}/task/{pid}/children") as fh:
-            children = fh.read().split()
+        threads = os.listdir(f"/proc/{pid}/task")
     except OSError:
         return out
-    for child in children:
-        out += _tree(int(child))
+    for tid in threads:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/children") as fh:
+                children = fh.read().split()
+        except OSError:
+            continue
+        for child in children:
+            out += _tree(int(child))
     return out
 
 
@@ -160,9 +166,9 @@ def run_measured(argv: list[str], interval: float = 0.5, timeout: float | None =
     sampler.start()
     try:
         out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
+    except BaseException:  # timed out, interrupted: the command does not outlive the call
         proc.kill()
-        proc.communicate()
+        proc.wait()
         raise
     finally:
         done.set()

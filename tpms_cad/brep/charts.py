@@ -120,9 +120,9 @@ def find_charts(sk: CellSkeleton, pieces: dict[tuple, list[tuple]]) -> None:
             verts, _, comp = meshes[li]
             count = comp.max() + 1
             if count != len(loops):
-                raise ValidationError(
+                raise ValidationError(  # each piece is a disk (surface_pieces): the curves missed one
                     f"box {box} level {li}: {count} surface pieces but {len(loops)} boundary loops "
-                    "(a piece that is not a disk); " + MORE_BOXES)
+                    "(the traced curves and the surface's pieces disagree); " + MORE_BOXES)
             tree = cKDTree(verts)
             taken = set()
             for loop in loops:
@@ -130,7 +130,8 @@ def find_charts(sk: CellSkeleton, pieces: dict[tuple, list[tuple]]) -> None:
                 _, near = tree.query(pts)
                 label = int(np.bincount(comp[near]).argmax())
                 if label in taken:
-                    raise ValidationError(f"box {box}: two loops bound one surface piece (an annulus)")
+                    raise ValidationError(f"box {box}: two loops meet one surface piece (the traced curves "
+                                          "and the surface's pieces disagree); " + MORE_BOXES)
                 taken.add(label)
                 mask = comp == label
                 g = sk.spec.surface.field_gradient(verts[mask], L) * sk.signs[li]

@@ -126,13 +126,14 @@ def cholesky_solve(normal: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """x with normal x = rhs (normal symmetric positive definite): scipy's
     cho_solve(cho_factor(normal), rhs), the same LAPACK routines on the same arguments and so
     the same numbers, without its checks and array-API wrapper (0.08 ms a call, 7,700 calls in
-    an I-WP cell's fits). Raises LinAlgError when normal is not positive definite."""
+    an I-WP cell's fits). Raises LinAlgError when normal is not positive definite or the
+    solution is not finite (where scipy's checks raised ValueError on non-finite input)."""
     c, info = _POTRF(normal, lower=False, overwrite_a=False, clean=False)
     if info != 0:
         raise LinAlgError(f"Cholesky factorization failed (LAPACK potrf info {info})")
     x, info = _POTRS(c, rhs, lower=False, overwrite_b=False)
-    if info != 0:
-        raise LinAlgError(f"Cholesky solve failed (LAPACK potrs info {info})")
+    if info != 0 or not np.all(np.isfinite(x)):  # scipy's checks refused non-finite input
+        raise LinAlgError(f"Cholesky solve failed (LAPACK potrs info {info}, or a value not finite)")
     return x
 
 

@@ -7,9 +7,10 @@ Forked workers inherit the skeleton as it is in memory, so only chart indices go
 fitted coefficients come back. Results are returned in item order and do not depend on how
 the items were split, so the geometry is the same with 1 or N workers.
 
-`Beside` runs one task in a forked child while this process does something else (a
-command's import of OCP, a second of dynamic linking, beside the skeleton and its first fit,
-which need no OCC; the child forks the fit workers of its own).
+`Beside` runs one task in a forked child while this process does something else: the
+skeleton and its first fit, which need no OCC, beside a command's import of OCP (a second
+of dynamic linking; the child forks fit workers of its own), and the STEP text beside the
+checks (api._build_brep).
 
 TPMS_CAD_WORKERS=1 turns both off (study workers set it: their cases already fill the cores).
 """
@@ -67,14 +68,14 @@ def one_blas_thread() -> Iterator[None]:
         yield
 
 
-def _worker_signals() -> None:
+def _worker_signals(parent: int) -> None:
     """Workers die on SIGTERM (Pool.terminate sends it when the map is done) and leave Ctrl-C to
     the parent. Forked, they would inherit the CLI's SIGTERM handler, which raises like Ctrl-C:
     a worker interrupted that way inside the pool's queue lock waited forever for its feeder
     thread, and so did the command (seen once in ~40 runs). They also die with the process
-    that forked them: a Beside child stopped by SIGTERM cannot terminate its own fit workers,
-    which would otherwise wait on their task queue for ever."""
-    parent = os.getppid()
+    that forked them (parent: its pid, taken before the fork): a Beside child stopped by
+    SIGTERM cannot terminate its own fit workers, which would otherwise go on with their tasks
+    and hold the child's pipe open."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
@@ -121,7 +122,8 @@ def ordered_map(task: Callable[[int], R], count: int) -> Iterator[R]:
         return
     _task = task
     try:
-        with multiprocessing.get_context("fork").Pool(workers, initializer=_worker_signals) as pool:
+        with multiprocessing.get_context("fork").Pool(workers, initializer=_worker_signals,
+                                                      initargs=(os.getpid(),)) as pool:
             yield from pool.imap(_run, range(count), chunksize=max(1, count // (8 * workers)))
     finally:
         _task = None
@@ -148,8 +150,13 @@ class Beside(Generic[R]):
 
     def __init__(self, task: Callable[[], R], forks: bool = False) -> None:
         """forks: the task forks processes of its own (a daemonic child may not), so the child
-        is not daemonic: it is not stopped at this process's exit, only by cancel()."""
+        is not daemonic (multiprocessing's exit handler waits for it instead of stopping it;
+        cancel() stops it), and it keeps the out-of-memory killer's default for the workers it
+        forks, which a pool cannot lose (a killed worker's task never returns). A child that
+        does not fork asks to be killed first (_first_to_go)."""
         self._task = task
+        self._forks = forks
+        self._parent = os.getpid()
         self._process = self._conn = None
         if not _may_fork_beside():
             return
@@ -165,8 +172,9 @@ class Beside(Generic[R]):
             child_end.close()
 
     def _serve(self, conn) -> None:
-        _worker_signals()
-        _first_to_go()
+        _worker_signals(self._parent)
+        if not self._forks:
+            _first_to_go()
         try:
             answer = ("value", self._task())
         except BaseException as exc:  # handed to the parent, with where it was raised
