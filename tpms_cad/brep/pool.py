@@ -12,7 +12,7 @@ skeleton and its first fit, which need no OCC, beside a command's import of OCP 
 of dynamic linking; the child forks fit workers of its own), and the STEP text beside the
 checks (api._build_brep).
 
-TPMS_CAD_WORKERS=1 turns both off (study workers set it: their cases already fill the cores).
+TPMS_CAD_WORKERS=1 turns all of these off (study workers set it: their cases already fill the cores).
 """
 
 from __future__ import annotations
