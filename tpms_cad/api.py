@@ -589,14 +589,13 @@ def _write_step(result: BrepResult, path: str | os.PathLike, failed: list[str], 
     from .io.step import step_bytes, write_step_bytes
 
     t0 = time.perf_counter()
-    prepared, result.prepared_step = result.prepared_step, None
     if failed:  # the header says what failed: the file made beside does not
-        if prepared is not None:
-            prepared.cancel()
+        result.discard_prepared_step()
         params = result.header_parameters()
         params["FLAGGED"] = "; ".join(failed)
         data = step_bytes(result.occ, params, name=result.product_name())
-    elif prepared is not None:
+    elif result.prepared_step is not None:
+        prepared, result.prepared_step = result.prepared_step, None
         data, out["seconds"]["step_beside"] = prepared.result()
     else:
         data, _ = _step_file(result.occ, result.spec)

@@ -84,7 +84,7 @@ def boundary_euler_characteristics(labels: np.ndarray, faces: np.ndarray, on_fac
 
 
 def surface_pieces(sk: CellSkeleton, samples: np.ndarray) -> dict[tuple, list[tuple]]:
-    """Per box: (level, vertices, faces, piece label of each vertex) of every level the surface
+    """Per box: (level, vertices, piece label of each vertex) of every level the surface
     crosses there. Refused as soon as a piece is not a disk (its Euler characteristic is not
     1), before any curve is traced: an I-WP plane set that holds an annulus (porosity 0.7)
     failed after 0.5 s of curves and charts, and now fails on its meshes. The boxes go slab by
@@ -99,7 +99,7 @@ def surface_pieces(sk: CellSkeleton, samples: np.ndarray) -> dict[tuple, list[tu
             if np.any(chi != 1):
                 raise ValidationError(f"box {box} level {li}: a surface piece that is not a disk (Euler "
                                       f"characteristic {chi[chi != 1][0]:g}); " + MORE_BOXES)
-            pieces.setdefault(box, []).append((li, verts, faces, labels))
+            pieces.setdefault(box, []).append((li, verts, labels))
     return pieces
 
 
@@ -117,7 +117,7 @@ def find_charts(sk: CellSkeleton, pieces: dict[tuple, list[tuple]]) -> None:
                 if loops:
                     raise ValidationError(f"box {box}: curves but no surface")
                 continue
-            verts, _, comp = meshes[li]
+            verts, comp = meshes[li]
             count = comp.max() + 1
             if count != len(loops):
                 raise ValidationError(  # each piece is a disk (surface_pieces): the curves missed one
