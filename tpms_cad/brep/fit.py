@@ -42,12 +42,6 @@ def design(knots: np.ndarray, x: np.ndarray, degree: int = DEGREE) -> np.ndarray
     return BSpline.construct_fast(knots, np.eye(len(knots) - degree - 1), degree)(x)
 
 
-def unique_knots(knots: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(distinct knots, multiplicities), the form OCC takes."""
-    values, counts = np.unique(knots, return_counts=True)
-    return values, counts
-
-
 @dataclass
 class SplineCurve:
     """A clamped B-spline curve in any dimension: knots (full vector) and poles (n, d); its
