@@ -86,3 +86,38 @@ def test_faces_mesh_the_same_on_one_thread_or_several(monkeypatch):
     assert len(meshes[0]) == len(meshes[1]) > 100
     for (n1, t1), (n2, t2) in zip(*meshes):
         assert np.array_equal(n1, n2) and np.array_equal(t1, t2)
+
+
+def test_deviation_measured_beside_is_the_one_measured_here():
+    """A command measures the deviation in a forked child while it checks validity and volume
+    (check_brep(beside=True)): the same largest deviation and sample count as measured in one
+    process, and the command's own process meshed nothing (OCCT's thread pool not started, so
+    a refit may still fork). Run as its own process: the test processes keep to one core,
+    where nothing is forked."""
+    script = """
+import json
+from tpms_cad.analysis.verify import check_brep
+from tpms_cad.api import build_brep
+from tpms_cad.occtools import may_have_occt_threads
+from tpms_cad.spec import make_spec
+spec = make_spec("primitive", porosity=0.7)
+result = build_brep(spec)
+threads = may_have_occt_threads()
+here = check_brep(result.occ, spec.surface, spec.cell_size, spec.network.levels(spec.level), caps=spec.cap_planes)
+print(json.dumps([threads, result.check.deviation_max, result.check.deviation_points, result.check.deviation_rms,
+                  here.deviation_max, here.deviation_points, here.deviation_rms]))
+"""
+    import json
+    import subprocess
+    import sys
+
+    from helpers import user_environment
+
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
+                         env=user_environment())
+    assert out.returncode == 0, out.stderr
+    threads, beside_max, beside_n, beside_rms, here_max, here_n, here_rms = json.loads(out.stdout.splitlines()[-1])
+    assert threads is False
+    assert beside_n == here_n > 1000
+    assert beside_max == here_max and 0 < beside_max < 1e-3
+    assert beside_rms == pytest.approx(here_rms, rel=1e-12)

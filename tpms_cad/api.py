@@ -151,8 +151,8 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         prepare_step: make the STEP file in a forked child while the checks run, for
             write_outputs(step=...) to take (a 2x2x2 diamond's checks took 1.5 s and its STEP
             text 1.6 s, one after the other). Made so only without threads of OCCT's in this
-            process (a build after the first, and a refit, follow a check that may have started
-            them: see occtools.occt_threads) and with a second core; else when written.
+            process (a mesh or a boolean on several cores may have started them: see
+            occtools.occt_threads) and with a second core; else when written.
     Returns:
         BrepResult: the OCC shape, everything measured, failures() (empty when it passed).
     Raises:
@@ -298,9 +298,12 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
             shape = add_plates(shape, spec.box_size, spec.plates)
             times["plates"] = times.get("plates", 0.0) + time.perf_counter() - t1
         # the file, made on the other core while this one checks (kept only if the checks pass);
-        # not after OCCT may have started its thread pool here (a refit): see occtools.occt_threads
+        # not after OCCT may have started its thread pool here (a mesh or a boolean on several
+        # cores before this build): see occtools.occt_threads. The check's deviation is measured
+        # in a forked child too, so this process meshes nothing and a refit may still fork.
         prepared = None
-        if prepare_step and not may_have_occt_threads():
+        forks_safe = not may_have_occt_threads()
+        if prepare_step and forks_safe:
             prepared = Beside(lambda shape=shape: _step_file(shape, spec))
         t2 = time.perf_counter()
         progress.step("checking validity and deviation")
@@ -308,7 +311,7 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         # plates' fuse leaves as they are; validity, free edges and volume on the whole body
         try:
             check = check_brep(shape, spec.surface, spec.cell_size, sk.levels, caps=spec.cap_planes,
-                               sample=sample_faces(asm, spec.cells))
+                               sample=sample_faces(asm, spec.cells), beside=forks_safe)
         except BaseException:
             if prepared is not None:
                 prepared.cancel()

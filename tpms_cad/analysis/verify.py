@@ -202,8 +202,21 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
     return np.linalg.norm(p - points, axis=1) + np.where(step_len > 1e-12 * cell_size, step_len, 0.0)
 
 
+def deviation(shape, surface: Surface, cell_size: float, levels: list[float],
+              caps: Planes | None = None) -> tuple[float, float, int] | None:
+    """Largest and rms distance from the level sets of the points sampled inside the shape's
+    faces that are not caps (face_sample_points), and how many there are; None without any."""
+    clouds = face_sample_points(shape, 0.02 * cell_size, caps, tol=1e-6 * cell_size)
+    if not clouds:
+        return None
+    pts = np.concatenate(clouds)
+    d = level_set_distance(surface, cell_size, levels, pts)
+    return float(d.max()), float(np.sqrt(np.mean(d * d))), int(len(pts))
+
+
 def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
-               levels: list[float] | None = None, caps: Planes | None = None, sample=None) -> BrepCheck:
+               levels: list[float] | None = None, caps: Planes | None = None, sample=None,
+               beside: bool = False) -> BrepCheck:
     """Validity, topology counts, volume, slivers, tolerances and (given F) the deviation.
 
     The deviation is measured on every face that is not a planar face in one of the cap
@@ -211,12 +224,37 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
     non-planar face), so faceted files from other tools are measured too.
     sample: a shape holding the faces to measure deviation and face areas on (a lattice's
     template cell and a few copies); validity, counts, volume and tolerances are always
-    taken on the whole shape."""
+    taken on the whole shape.
+    beside: measure the deviation in a forked child (pool.Beside) while this process checks
+    the rest: the meshing and sampling are a third of a cell's checks. Only where a fork is
+    safe (no OCCT thread pool started in this process: occtools.may_have_occt_threads)."""
+    measured = shape if sample is None else sample
+    pending = None
+    if beside and surface is not None and levels:
+        from ..brep.pool import Beside
+
+        pending = Beside(lambda: deviation(measured, surface, cell_size, levels, caps))
+    try:
+        result = _check_rest(shape, measured)
+        if surface is not None and levels:
+            # after the other checks: its meshing puts triangulations on the faces, which
+            # smallest_face_area would read
+            found = pending.result() if pending is not None else deviation(measured, surface, cell_size,
+                                                                           levels, caps)
+            if found is not None:
+                result.deviation_max, result.deviation_rms, result.deviation_points = found
+    finally:
+        if pending is not None:
+            pending.cancel()
+    return result
+
+
+def _check_rest(shape, measured) -> BrepCheck:
+    """Everything check_brep measures but the deviation."""
     kinds: dict[str, int] = {}
     for face in faces(shape):
         k = _surface_kind(face)
         kinds[k] = kinds.get(k, 0) + 1
-    measured = shape if sample is None else sample
     smallest = smallest_face_area(measured)
     result = BrepCheck(
         valid=bool(BRepCheck_Analyzer(shape).IsValid()),
@@ -230,14 +268,6 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
         max_edge_tolerance=max_tolerance(shape, TopAbs_EDGE),
         max_vertex_tolerance=max_tolerance(shape, TopAbs_VERTEX),
     )
-    if surface is not None and levels:
-        clouds = face_sample_points(measured, 0.02 * cell_size, caps, tol=1e-6 * cell_size)
-        if clouds:
-            pts = np.concatenate(clouds)
-            d = level_set_distance(surface, cell_size, levels, pts)
-            result.deviation_max = float(d.max())
-            result.deviation_rms = float(np.sqrt(np.mean(d * d)))
-            result.deviation_points = int(len(pts))
     return result
 
 

@@ -9,8 +9,9 @@ the items were split, so the geometry is the same with 1 or N workers.
 
 `Beside` runs one task in a forked child while this process does something else: the
 skeleton and its first fit, which need no OCC, beside a command's import of OCP (a second
-of dynamic linking; the child forks fit workers of its own), and the STEP text beside the
-checks (api._build_brep).
+of dynamic linking; the child forks fit workers of its own), the STEP text beside the
+checks (api._build_brep) and the deviation's meshing and sampling beside the other checks
+(verify.check_brep).
 
 TPMS_CAD_WORKERS=1 turns all of these off (study workers set it: their cases already fill the cores).
 """
