@@ -637,6 +637,23 @@ def test_a_loop_uses_a_run_once_however_it_starts_and_walks():
     assert builder._elements([shifted], (1, 0, 0)) == [forward]
 
 
+def test_a_spline_curve_pickles_to_the_same_writable_arrays():
+    """SplineCurve pickles as byte strings (fit workers and the forked child send thousands):
+    it comes back with the same knots and poles to the bit, float64 and writable."""
+    import pickle
+
+    from tpms_cad.brep.fit import SplineCurve
+
+    rng = np.random.default_rng(3)
+    for dim in (2, 3):
+        curve = SplineCurve(np.sort(rng.uniform(size=11)), rng.normal(size=(7, dim)))
+        back = pickle.loads(pickle.dumps(curve))
+        assert np.array_equal(back.knots, curve.knots) and np.array_equal(back.poles, curve.poles)
+        assert back.poles.shape == (7, dim) and back.poles.dtype == np.float64 and back.degree == curve.degree
+        back.poles[0, 0] = 1.0  # a fit pins poles in place
+        back.knots[0] = 0.0
+
+
 def test_the_direct_cholesky_solve_is_scipys_to_the_bit():
     """fit.cholesky_solve calls LAPACK's potrf and potrs as scipy's cho_factor and cho_solve
     do, without their wrappers: the same numbers (the B-rep's bytes must not move), and
@@ -676,23 +693,31 @@ def test_height_fit_solves_the_stacked_least_squares():
 
 
 def test_forked_workers_of_a_process_that_checked_a_cell_can_check_cells(tmp_path):
-    """OCCT's thread pool, started by the parent's check (BRepMesh on its threads), is copied
-    into forked children without its threads: a child's check used to wait on them for ever
-    (scripts/mesh_grid.py hung). Now such a child meshes on its own thread."""
+    """OCCT's thread pool, started by the parent (BRepMesh on its threads, as a check's meshing
+    once did in the command's own process), is copied into forked children without its
+    threads: a child's check used to wait on them for ever (scripts/mesh_grid.py hung). Now
+    such a child meshes on its own thread. Run with the user's environment: a test process's
+    one-core settings would keep OCCT off its threads."""
     import subprocess
     import sys
+
+    from helpers import user_environment
 
     script = tmp_path / "fork_after_check.py"
     script.write_text(
         "from concurrent.futures import ProcessPoolExecutor\n"
         "from tpms_cad import build_brep, make_spec\n"
+        "from tpms_cad.occtools import may_have_occt_threads, mesh_faces\n"
         "def case(p):\n"
         "    return build_brep(make_spec('primitive', porosity=p)).check.valid\n"
         "if __name__ == '__main__':\n"
-        "    assert case(0.6)\n"
+        "    first = build_brep(make_spec('primitive', porosity=0.6))\n"
+        "    mesh_faces(first.occ, 0.01, 0.3)\n"
+        "    assert first.check.valid and may_have_occt_threads()\n"
         "    with ProcessPoolExecutor(2) as pool:\n"
         "        print(list(pool.map(case, [0.5, 0.7])))\n")
-    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=240,
+                         env=user_environment())
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[True, True]"
 

@@ -42,6 +42,10 @@ def design(knots: np.ndarray, x: np.ndarray, degree: int = DEGREE) -> np.ndarray
     return BSpline.construct_fast(knots, np.eye(len(knots) - degree - 1), degree)(x)
 
 
+def _spline_curve(knots: bytes, poles: bytes, dim: int) -> SplineCurve:
+    return SplineCurve(np.frombuffer(knots).copy(), np.frombuffer(poles).reshape(-1, dim).copy())
+
+
 @dataclass
 class SplineCurve:
     """A clamped B-spline curve in any dimension: knots (full vector) and poles (n, d); its
@@ -49,6 +53,14 @@ class SplineCurve:
 
     knots: np.ndarray
     poles: np.ndarray
+
+    def __reduce__(self):
+        """Pickled as two strings of float64 bytes: a cell's fit holds about 2,000 curves and
+        pcurves, which go from the fit workers to the forked child and on to the command, and
+        numpy's own pickling of their arrays was most of that time."""
+        poles = np.ascontiguousarray(self.poles, dtype=float)
+        return _spline_curve, (np.ascontiguousarray(self.knots, dtype=float).tobytes(), poles.tobytes(),
+                               poles.shape[1])
 
     @property
     def degree(self) -> int:

@@ -18,6 +18,7 @@ TPMS_CAD_WORKERS=1 turns all of these off (study workers set it: their cases alr
 
 from __future__ import annotations
 
+import gc
 import importlib
 import multiprocessing
 import os
@@ -181,6 +182,7 @@ class Beside(Generic[R]):
         except BaseException as exc:  # handed to the parent, with where it was raised
             exc.add_note("raised in the forked child (tpms_cad.brep.pool.Beside):\n" + traceback.format_exc())
             answer = ("error", exc)
+        gc.disable()  # pickling the answer allocates; a collection then walks the whole heap
         try:
             conn.send(answer)
         except Exception:  # an answer that does not pickle: the parent does the work itself
@@ -191,11 +193,15 @@ class Beside(Generic[R]):
         if self._process is None:
             return self._task()
         answer = None
+        collecting = gc.isenabled()
+        gc.disable()  # unpickling allocates thousands of objects: no collections of the whole heap meanwhile
         try:
             answer = self._conn.recv()
         except Exception:  # no answer (EOFError: the child died), or one that does not unpickle
             pass
         finally:
+            if collecting:
+                gc.enable()
             if answer is not None:
                 self._process.join(timeout=10.0)  # it leaves once its answer is sent
             self.cancel()
