@@ -71,10 +71,14 @@ class SplineCurve:
         return BSpline.construct_fast(self.knots, self.poles, self.degree)(t)
 
     def samples(self, per_span: int = 8) -> np.ndarray:
-        """Parameters spread evenly over every knot span (for measuring the curve)."""
-        values = np.unique(self.knots)
-        parts = [np.linspace(a, b, per_span, endpoint=False) for a, b in zip(values[:-1], values[1:])]
-        return np.concatenate(parts + [values[-1:]])
+        """Parameters spread evenly over every knot span (for measuring the curve): each span's
+        np.linspace(a, b, per_span, endpoint=False), a + k (b - a) / per_span, for all spans in
+        one broadcast (the same operations, so the same numbers; thousands of calls a cell)."""
+        knots = self.knots
+        values = knots[np.concatenate([[True], knots[1:] != knots[:-1]])]  # sorted: its distinct values
+        a = values[:-1, None]
+        step = (values[1:, None] - a) / per_span
+        return np.concatenate([(np.arange(per_span) * step + a).ravel(), values[-1:]])
 
 
 def fit_curve(points: np.ndarray, params: np.ndarray, poles: int | None = None,

@@ -72,6 +72,16 @@ def _full(part, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """A generated function's output as a float array of the inputs' broadcast shape."""
     return np.broadcast_to(np.asarray(part, dtype=float), np.broadcast(X, Y, Z).shape)
 
+
+def _stacked(parts, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """Generated outputs stacked on a last axis. Where every part is already a float array
+    of the inputs' shape (a built-in type at points: the fits' common case, thousands of
+    calls a cell) they are stacked as they are, without a broadcast view of each."""
+    if all(type(p) is np.ndarray and p.dtype == np.float64 and p.shape == X.shape for p in parts) \
+            and X.shape == Y.shape == Z.shape:
+        return np.stack(parts, axis=-1)
+    return np.stack([_full(p, X, Y, Z) for p in parts], axis=-1)
+
 @dataclass(frozen=True, eq=False)
 class Surface:
     """A periodic level-set function F(X, Y, Z) and its exact derivatives (in phase units)."""
@@ -123,12 +133,12 @@ class Surface:
 
     def gradient(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """dF/d(X, Y, Z), stacked on the last axis."""
-        return np.stack([_full(p, X, Y, Z) for p in self._gradient_fn(X, Y, Z)], axis=-1)
+        return _stacked(self._gradient_fn(X, Y, Z), X, Y, Z)
 
     def value_and_gradient(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """F and dF/d(X, Y, Z) in one evaluation (they share their sines and cosines)."""
         parts = self._value_gradient_fn(X, Y, Z)
-        return _full(parts[0], X, Y, Z), np.stack([_full(p, X, Y, Z) for p in parts[1:]], axis=-1)
+        return _full(parts[0], X, Y, Z), _stacked(parts[1:], X, Y, Z)
 
     def gradient_z(self, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         """dF/dZ alone: the volume-fraction line integral along Z needs only this component."""
