@@ -209,6 +209,9 @@ class _GridFits:
     def __init__(self, sk: CellSkeleton, chart: Chart, frame: tuple, data: _ChartData) -> None:
         self.sk, self.chart, self.frame, self.data = sk, chart, frame, data
         self._bases: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        # a grid's surface, kept: the descent in fewest_poles asks again for grids the ladder
+        # (or an earlier step) already fitted on these samples (15-27 % of a cell's fits)
+        self._fitted: dict[tuple[int, int], ChartSurface] = {}
 
     def _basis(self, axis: int, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(knots, basis at the samples, basis at the probes) along one axis."""
@@ -223,7 +226,14 @@ class _GridFits:
     def fit(self, poles: tuple[int, int]) -> ChartSurface:
         """The grid's least-squares surface, with error = the fit's own estimate: the height
         gap at the exact boundary points, and the first-order distance |F - s| / |grad F| of
-        the surface over the chart's marching-cubes vertices."""
+        the surface over the chart's marching-cubes vertices. Made once per grid."""
+        poles = (int(poles[0]), int(poles[1]))
+        got = self._fitted.get(poles)
+        if got is None:
+            got = self._fitted[poles] = self._fit(poles)
+        return got
+
+    def _fit(self, poles: tuple[int, int]) -> ChartSurface:
         d, (origin, e1, e2, w) = self.data, self.frame
         uk, Bu, Pu = self._basis(0, poles[0])
         vk, Bv, Pv = self._basis(1, poles[1])
