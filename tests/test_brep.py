@@ -746,3 +746,38 @@ print("done")
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "done" and "Traceback" not in out.stderr, out.stderr[-2000:]
+
+
+def test_the_merges_skip_the_axis_search_only_where_it_cannot_matter(monkeypatch):
+    """merge._pair_cones skips the axis search of a pair whose cone lower bound is past the
+    limit: the bound never exceeds the cone the search finds, and the diamond and I-WP cells
+    merge into the same charts, with the same axes to the bit, as with every pair searched."""
+    from tpms_cad.brep import merge
+    from tpms_cad.brep.cells import build_skeleton
+    from tpms_cad.spec import make_spec
+
+    checked = []
+    calls = []
+
+    def bound_checked(a, b):
+        bound = found(a, b)
+        calls.append(1)
+        if len(calls) % 8 == 0:  # the search, one pair at a time, for every 8th pair
+            nrm = merge._union_normals(a, b)
+            axis = merge.cone_axes([nrm], sample=128)[0]
+            checked.append(bound <= float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max()) + 1e-12)
+        return bound
+
+    found = merge._cone_lower_bound
+    for name in ("diamond", "iwp"):
+        spec = make_spec(name, porosity=0.7)
+        with monkeypatch.context() as m:
+            m.setattr(merge, "_cone_lower_bound", bound_checked)
+            skipped = build_skeleton(spec)
+        with monkeypatch.context() as m:
+            m.setattr(merge, "_cone_lower_bound", lambda a, b: 0.0)  # every pair searched
+            every = build_skeleton(spec)
+        assert len(skipped.charts) == len(every.charts) < 200
+        for a, b in zip(skipped.charts, every.charts):
+            assert a.loop == b.loop and np.array_equal(a.normal, b.normal)
+    assert len(checked) > 200 and all(checked)

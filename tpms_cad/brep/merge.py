@@ -52,13 +52,35 @@ def _union_normals(a: Chart, b: Chart) -> np.ndarray:
     return np.concatenate([a.mesh_normals, b.mesh_normals])
 
 
-def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]],
-                known: dict) -> tuple[list[np.ndarray], list[float]]:
+def _cone_lower_bound(a: Chart, b: Chart) -> float:
+    """A lower bound (deg) on the cone of the union's normals about any axis: half the angle
+    between a's normal farthest from b's axis and b's normal farthest from a's (no cone
+    holds two normals with less than half their angle)."""
+    na, nb = a.mesh_normals, b.mesh_normals
+    far_a = na[int(np.argmin(na @ b.normal))]
+    far_b = nb[int(np.argmin(nb @ a.normal))]
+    return 0.5 * float(np.degrees(np.arccos(np.clip(far_a @ far_b, -1.0, 1.0))))
+
+
+def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]], known: dict,
+                cone_limit: float = MERGE_CONE_DEG) -> tuple[list[np.ndarray | None], list[float]]:
     """Axis and cone of each pair's union. A pair that neither side of was merged in the last
     round is the same as before: its answer is kept (keyed by the two charts, held alive
     there, so a new chart cannot take a freed one's id), and its normals are not gathered
-    again. Most of the later rounds' pairs are."""
-    todo = [(i, j) for i, j in pairs if (id(charts[i]), id(charts[j])) not in known]
+    again. Most of the later rounds' pairs are. A pair whose _cone_lower_bound is past
+    cone_limit is never merged, whatever its axis: it gets no axis and the bound as its cone,
+    without the axis search (the cone found would be larger still; the merges are the same,
+    for a third of the search on the I-WP cell and two thirds on the diamond's)."""
+    todo = []
+    for i, j in pairs:
+        key = (id(charts[i]), id(charts[j]))
+        if key in known:
+            continue
+        bound = _cone_lower_bound(charts[i], charts[j])
+        if bound > cone_limit:
+            known[key] = (charts[i], charts[j], None, bound)
+        else:
+            todo.append((i, j))
     normals = [_union_normals(charts[i], charts[j]) for i, j in todo]
     for (i, j), nrm, axis in zip(todo, normals, cone_axes(normals, sample=128)):
         cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
@@ -70,7 +92,7 @@ def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]],
 def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
     """Merge charts in place (sk.charts), and drop the curves that no face bounds any more."""
     charts = list(sk.charts)
-    known: dict[tuple[int, int], tuple[Chart, Chart, np.ndarray, float]] = {}  # pair's axis and cone
+    known: dict[tuple[int, int], tuple[Chart, Chart, np.ndarray | None, float]] = {}  # pair's axis and cone
     while True:
         owners: dict[tuple, list[int]] = {}
         for i, chart in enumerate(charts):
@@ -84,7 +106,7 @@ def merge_charts(sk: CellSkeleton, cone_limit: float = MERGE_CONE_DEG) -> None:
         candidates = sorted((pair, keys[0]) for pair, keys in pairs.items() if len(keys) == 1)
         if not candidates:
             break
-        axes, cones = _pair_cones(charts, [pair for pair, _ in candidates], known)
+        axes, cones = _pair_cones(charts, [pair for pair, _ in candidates], known, cone_limit)
         merged: dict[int, Chart] = {}
         absorbed: set[int] = set()
         for k in sorted(range(len(candidates)), key=lambda k: (cones[k], k)):
