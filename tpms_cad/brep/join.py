@@ -100,12 +100,26 @@ def _replace_run(loop: list[Use], chain: list[tuple[tuple, bool]], key: tuple) -
     return [Use("curve", key, run[0].offset, reversed_)] + rest
 
 
+def _holders(loops: list[list[Use]]) -> dict[tuple, set[int]]:
+    """curve key -> the indices of the loops that use it."""
+    out: dict[tuple, set[int]] = {}
+    for i, loop in enumerate(loops):
+        for use in loop:
+            out.setdefault(use.key, set()).add(i)
+    return out
+
+
 def join_curves(sk: CellSkeleton) -> None:
-    """Join runs of curves in place: the run's first curve key now holds the whole run."""
+    """Join runs of curves in place: the run's first curve key now holds the whole run. Only
+    the charts and caps that use a run's curves are rewritten (the others hold none of them),
+    found by index instead of by walking every loop for every run."""
+    caps = [cap for loops_on_face in sk.caps.values() for cap in loops_on_face]
+    chart_holders = _holders([chart.loop for chart in sk.charts])
+    cap_holders = _holders([cap.loop for cap in caps])
     for chain in _chains(sk, _joinable(sk)):
         key = chain[0][0]
-        loops = [chart.loop for chart in sk.charts]
-        replaced = [_replace_run(loop, chain, key) for loop in loops]
+        charts = sorted(set().union(*(chart_holders.get(k, ()) for k, _ in chain)))
+        replaced = [_replace_run(sk.charts[i].loop, chain, key) for i in charts]
         if any(r is None for r in replaced):
             continue
         pieces = [sk.curves[k].points[::-1] if rev else sk.curves[k].points for k, rev in chain]
@@ -113,13 +127,16 @@ def join_curves(sk: CellSkeleton) -> None:
         start = first.end if chain[0][1] else first.start
         end = last.start if chain[-1][1] else last.end
         joined = Curve(first.level, first.face, first.index, start, end, end_to_end(pieces))
-        for chart, loop in zip(sk.charts, replaced):
-            chart.loop = loop  # type: ignore[assignment]
-        for loops_on_face in sk.caps.values():
-            for cap in loops_on_face:
-                cap.loop = _cap_pieces(cap.loop, chain, key)
+        for i, loop in zip(charts, replaced):
+            sk.charts[i].loop = loop  # type: ignore[assignment]
+        with_caps = sorted(set().union(*(cap_holders.get(k, ()) for k, _ in chain)))
+        for i in with_caps:
+            caps[i].loop = _cap_pieces(caps[i].loop, chain, key)
         for k, _ in chain:
             del sk.curves[k]
+            chart_holders.pop(k, None)
+            cap_holders.pop(k, None)
+        chart_holders[key], cap_holders[key] = set(charts), set(with_caps)
         sk.curves[key] = joined
     for face, keys in sk.curves_on.items():
         sk.curves_on[face] = [k for k in keys if k in sk.curves]
