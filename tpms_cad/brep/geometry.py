@@ -210,7 +210,7 @@ class _GridFits:
         self.sk, self.chart, self.frame, self.data = sk, chart, frame, data
         self._bases: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         # a grid's surface, kept: the descent in fewest_poles asks again for grids the ladder
-        # (or an earlier step) already fitted on these samples (15-27 % of a cell's fits)
+        # (or an earlier step) already fitted on these samples (the gyroid cell: 709 asks, 585 grids)
         self._fitted: dict[tuple[int, int], ChartSurface] = {}
 
     def _basis(self, axis: int, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
