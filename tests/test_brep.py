@@ -637,6 +637,23 @@ def test_a_loop_uses_a_run_once_however_it_starts_and_walks():
     assert builder._elements([shifted], (1, 0, 0)) == [forward]
 
 
+def test_curve_samples_are_numpys_linspace_of_each_span():
+    """SplineCurve.samples spreads every knot span in one broadcast: the same parameters to the
+    bit as np.linspace(a, b, per_span, endpoint=False) per span, then the last knot (the fits'
+    bytes depend on it), at any scale and with repeated knots."""
+    from tpms_cad.brep.fit import SplineCurve
+
+    rng = np.random.default_rng(11)
+    for _ in range(2000):
+        inner = np.sort(rng.uniform(-3, 7, size=rng.integers(1, 9))) * rng.choice([1e-3, 1.0, 1e3])
+        knots = np.concatenate([[inner[0] - rng.uniform(0.01, 2)] * 4, inner, [inner[-1] + rng.uniform(0.01, 2)] * 4])
+        curve = SplineCurve(knots, np.zeros((len(knots) - 4, 2)))
+        values = np.unique(knots)
+        for per_span in (8, 16, 64):
+            spans = [np.linspace(a, b, per_span, endpoint=False) for a, b in zip(values[:-1], values[1:])]
+            assert np.array_equal(curve.samples(per_span), np.concatenate(spans + [values[-1:]]))
+
+
 def test_a_spline_curve_pickles_to_the_same_writable_arrays():
     """SplineCurve pickles as byte strings (fit workers and the forked child send thousands):
     it comes back with the same knots and poles to the bit, float64 and writable."""
@@ -703,6 +720,10 @@ def test_forked_workers_of_a_process_that_checked_a_cell_can_check_cells(tmp_pat
 
     from helpers import user_environment
 
+    from tpms_cad.brep.pool import usable_cores
+
+    if usable_cores() < 2:
+        pytest.skip("one core: OCCT never starts its thread pool")
     script = tmp_path / "fork_after_check.py"
     script.write_text(
         "from concurrent.futures import ProcessPoolExecutor\n"

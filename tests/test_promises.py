@@ -81,7 +81,8 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     del dropped
     gc.collect()
     assert multiprocessing.active_children() == []
-    # where OCCT may have started its thread pool (a refit, after a check), no child is forked
+    # where OCCT may have started its thread pool (a mesh or a boolean on several cores earlier in
+    # the process), no child is forked
     monkeypatch.undo()
     monkeypatch.setattr(occtools, "_THREADS_STARTED_IN", os.getpid())
     assert api.build_brep(spec, prepare_step=True).prepared_step is None

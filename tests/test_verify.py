@@ -98,8 +98,10 @@ def test_deviation_measured_beside_is_the_one_measured_here():
 import json
 from tpms_cad.analysis.verify import check_brep
 from tpms_cad.api import build_brep
+from tpms_cad.brep.pool import several_workers
 from tpms_cad.occtools import may_have_occt_threads
 from tpms_cad.spec import make_spec
+assert several_workers(), "one core: nothing is forked"
 spec = make_spec("primitive", porosity=0.7)
 result = build_brep(spec)
 threads = may_have_occt_threads()
@@ -113,6 +115,10 @@ print(json.dumps([threads, result.check.deviation_max, result.check.deviation_po
 
     from helpers import user_environment
 
+    from tpms_cad.brep.pool import usable_cores
+
+    if usable_cores() < 2:
+        pytest.skip("one core: the deviation is measured in this process")
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
                          env=user_environment())
     assert out.returncode == 0, out.stderr

@@ -136,6 +136,8 @@ def join_curves(sk: CellSkeleton) -> None:
             del sk.curves[k]
             chart_holders.pop(k, None)
             cap_holders.pop(k, None)
+        # every chart that held the run now holds key; of the caps, some dropped their pieces
+        # (kept in the set all the same: a cap without key's curve is left as it is)
         chart_holders[key], cap_holders[key] = set(charts), set(with_caps)
         sk.curves[key] = joined
     for face, keys in sk.curves_on.items():

@@ -77,7 +77,7 @@ def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]], known: dict,
         if key in known:
             continue
         bound = _cone_lower_bound(charts[i], charts[j])
-        if bound > cone_limit:
+        if bound > cone_limit + 1e-9:  # clear of the limit by more than any rounding of either angle
             known[key] = (charts[i], charts[j], None, bound)
         else:
             todo.append((i, j))

@@ -77,8 +77,9 @@ def _stacked(parts, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """Generated outputs stacked on a last axis. Where every part is already a float array
     of the inputs' shape (a built-in type at points: the fits' common case, thousands of
     calls a cell) they are stacked as they are, without a broadcast view of each."""
-    if all(type(p) is np.ndarray and p.dtype == np.float64 and p.shape == X.shape for p in parts) \
-            and X.shape == Y.shape == Z.shape:
+    shape = np.shape(X)
+    if all(type(p) is np.ndarray and p.dtype == np.float64 and p.shape == shape for p in parts) \
+            and shape == np.shape(Y) == np.shape(Z):
         return np.stack(parts, axis=-1)
     return np.stack([_full(p, X, Y, Z) for p in parts], axis=-1)
 
