@@ -69,8 +69,9 @@ def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]], known: dict,
     there, so a new chart cannot take a freed one's id), and its normals are not gathered
     again. Most of the later rounds' pairs are. A pair whose _cone_lower_bound is past
     cone_limit is never merged, whatever its axis: it gets no axis and the bound as its cone,
-    without the axis search (the cone found would be larger still; the merges are the same,
-    for a third of the search on the I-WP cell and two thirds on the diamond's)."""
+    without the axis search (the cone found would be larger still; the merges are the same).
+    Of the pairs a round compares, the bound settles 557 of 2,297 on the I-WP cell and 954 of
+    1,325 on the diamond's (none on the gyroid's, whose pairs over the limit are not so far over)."""
     todo = []
     for i, j in pairs:
         key = (id(charts[i]), id(charts[j]))

@@ -83,6 +83,7 @@ def _stacked(parts, X: np.ndarray, Y: np.ndarray, Z: np.ndarray) -> np.ndarray:
         return np.stack(parts, axis=-1)
     return np.stack([_full(p, X, Y, Z) for p in parts], axis=-1)
 
+
 @dataclass(frozen=True, eq=False)
 class Surface:
     """A periodic level-set function F(X, Y, Z) and its exact derivatives (in phase units)."""
