@@ -773,7 +773,7 @@ def test_the_merges_skip_the_axis_search_only_where_it_cannot_matter(monkeypatch
     """merge._pair_cones skips the axis search of a pair whose cone lower bound is past the
     limit: the bound never exceeds the cone the search finds, and the diamond and I-WP cells
     merge into the same charts, with the same axes to the bit, as with every pair searched."""
-    from tpms_cad.brep import merge
+    from tpms_cad.brep import charts, merge
     from tpms_cad.brep.cells import build_skeleton
     from tpms_cad.spec import make_spec
 
@@ -786,7 +786,7 @@ def test_the_merges_skip_the_axis_search_only_where_it_cannot_matter(monkeypatch
         if len(calls) % 8 == 0:  # the search, one pair at a time, for every 8th pair
             nrm = merge._union_normals(a, b)
             axis = merge.cone_axes([nrm], sample=128)[0]
-            checked.append(bound <= float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max()) + 1e-12)
+            checked.append(bound <= charts.cone_degrees(nrm, axis) + 1e-12)
         return bound
 
     found = merge._cone_lower_bound

@@ -229,14 +229,15 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
     the rest: the meshing and sampling are a third of a cell's checks. Only where a fork is
     safe (no OCCT thread pool started in this process: occtools.may_have_occt_threads)."""
     measured = shape if sample is None else sample
+    measures_deviation = surface is not None and bool(levels)
     pending = None
-    if beside and surface is not None and levels:
+    if beside and measures_deviation:
         from ..brep.pool import Beside
 
         pending = Beside(lambda: deviation(measured, surface, cell_size, levels, caps))
     try:
         result = _check_rest(shape, measured)
-        if surface is not None and levels:
+        if measures_deviation:
             # after the other checks: its meshing puts triangulations on the faces, which
             # smallest_face_area would read
             found = pending.result() if pending is not None else deviation(measured, surface, cell_size,

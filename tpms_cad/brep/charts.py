@@ -138,10 +138,15 @@ def find_charts(sk: CellSkeleton, pieces: dict[tuple, list[tuple]]) -> None:
                 pending.append((box, li, loop, verts[mask], g / np.linalg.norm(g, axis=1, keepdims=True)))
     axes = cone_axes([p[4] for p in pending])
     for (box, li, loop, verts, nrm), axis in zip(pending, axes):
-        cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
+        cone = cone_degrees(nrm, axis)
         if cone > 80.0:
             raise ValidationError(f"box {box}: a chart turns {cone:.0f} deg; " + MORE_BOXES)
         sk.charts.append(Chart(box, li, loop, axis, verts, nrm))
+
+
+def cone_degrees(normals: np.ndarray, axis: np.ndarray) -> float:
+    """The cone about axis that holds the unit normals: their largest angle from it (deg)."""
+    return float(np.degrees(np.arccos(np.clip(normals @ axis, -1, 1))).max())
 
 
 def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 256) -> np.ndarray:

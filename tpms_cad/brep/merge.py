@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .charts import cone_axes
+from .charts import cone_axes, cone_degrees
 from .topology import CellSkeleton, Chart, Use, VertexRef
 
 # Unions up to this cone fit with few poles. The cone is the only guard of a one-to-one
@@ -84,7 +84,7 @@ def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]], known: dict,
             todo.append((i, j))
     normals = [_union_normals(charts[i], charts[j]) for i, j in todo]
     for (i, j), nrm, axis in zip(todo, normals, cone_axes(normals, sample=128)):
-        cone = float(np.degrees(np.arccos(np.clip(nrm @ axis, -1, 1))).max())
+        cone = cone_degrees(nrm, axis)
         known[(id(charts[i]), id(charts[j]))] = (charts[i], charts[j], axis, cone)
     answers = [known[(id(charts[i]), id(charts[j]))] for i, j in pairs]
     return [a[2] for a in answers], [a[3] for a in answers]
