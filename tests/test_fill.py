@@ -606,6 +606,48 @@ def test_pinning_moves_the_cut_edges_ends_onto_their_vertices_and_leaves_its_inp
     assert occ_volume(pinned) == pytest.approx(raw_volume, rel=1e-3)
 
 
+def test_pinning_makes_lines_b_splines_that_end_on_their_vertices(tmp_path):
+    """A box with one corner moved 2e-4 mm off its three edges' lines (as a boolean leaves
+    lines where the cut meets a body's planar face): pin_edge_ends makes each of those lines
+    and its pcurves the degree-1 B-splines they are, with their ends on the vertex (the STL
+    sphere's fill re-read 1.4e-6 off in volume while its lines' ends were left alone); the other
+    nine edges keep their lines; the box is valid and its STEP file re-reads to the same volume."""
+    from OCP.BRep import BRep_Builder, BRep_Tool
+    from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
+    from OCP.Geom import Geom_BSplineCurve, Geom_Line
+    from OCP.gp import gp_Pnt
+    from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX
+    from OCP.TopExp import TopExp, TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    from tpms_cad.implant.edge_ends import GAP, pin_edge_ends
+
+    def shapes(shape, kind, cast):
+        exp, out = TopExp_Explorer(shape, kind), []
+        while exp.More():
+            out.append(cast(exp.Current()))
+            exp.Next()
+        return out
+
+    box = BRepPrimAPI_MakeBox(10.0, 10.0, 10.0).Shape()
+    corner = next(v for v in shapes(box, TopAbs_VERTEX, TopoDS.Vertex) if BRep_Tool.Pnt_s(v).Distance(gp_Pnt(10, 10, 10)) < 1e-9)
+    BRep_Builder().UpdateVertex(corner, gp_Pnt(10 + 2e-4, 10, 10), 1e-3)
+    pinned, counts = pin_edge_ends(box)
+    assert counts.left == 0 and counts.ends >= 3 and counts.largest_gap == pytest.approx(2e-4, rel=1e-6)
+    kinds = {}
+    for edge in shapes(pinned, TopAbs_EDGE, TopoDS.Edge):
+        first, last = BRep_Tool.Range_s(edge)
+        curve = BRep_Tool.Curve_s(edge, first, last)
+        moved_end = any(BRep_Tool.Pnt_s(v).X() > 10 for v in (TopExp.FirstVertex_s(edge), TopExp.LastVertex_s(edge)))
+        kinds[moved_end] = kinds.get(moved_end, set()) | {type(curve)}
+        assert max(curve.Value(t).Distance(BRep_Tool.Pnt_s(v))
+                   for t, v in ((first, TopExp.FirstVertex_s(edge)), (last, TopExp.LastVertex_s(edge)))) <= GAP
+    assert kinds == {True: {Geom_BSplineCurve}, False: {Geom_Line}}
+    assert occ_valid(pinned) and occ_free_edges(pinned) == 0
+    export_step(pinned, tmp_path / "box.step")
+    assert occ_volume(occ_read_step(tmp_path / "box.step")) == pytest.approx(occ_volume(pinned), rel=1e-9)
+
+
 def test_the_fill_builds_the_cells_skeleton_once(monkeypatch):
     """plan_fill builds one cell's skeleton for its face estimate, and the lattice is built on it
     (no second build_skeleton). That the lattice on it is the one a fresh skeleton gives is

@@ -20,10 +20,12 @@ from OCP.BRep import BRep_Builder, BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Curve
 from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
 from OCP.BRepLib import BRepLib_ValidateEdge
-from OCP.Geom import Geom_BSplineCurve
-from OCP.Geom2d import Geom2d_BSplineCurve
+from OCP.Geom import Geom_BSplineCurve, Geom_Line, Geom_TrimmedCurve
+from OCP.Geom2d import Geom2d_BSplineCurve, Geom2d_Line, Geom2d_TrimmedCurve
+from OCP.Geom2dConvert import Geom2dConvert
 from OCP.Geom2dAdaptor import Geom2dAdaptor_Curve
 from OCP.GeomAdaptor import GeomAdaptor_Surface
+from OCP.GeomConvert import GeomConvert
 from OCP.gp import gp_Pnt2d
 from OCP.ShapeAnalysis import ShapeAnalysis_Surface
 from OCP.TopAbs import TopAbs_FORWARD
@@ -104,10 +106,13 @@ def _pinned(curve, first: float, last: float, targets, distance, cls, counts: Pi
     counts.left += sum(p is None for p in targets)
     if not any(wanted):
         return None
-    if not isinstance(curve, cls):
-        counts.left += sum(wanted)
-        return None
-    pinned = curve.Copy()
+    if isinstance(curve, cls):
+        pinned = curve.Copy()
+    else:
+        pinned = _as_bspline(curve, first, last)
+        if pinned is None:
+            counts.left += sum(wanted)
+            return None
     if pinned.IsPeriodic():  # a periodic curve's first pole is not its end
         pinned.SetNotPeriodic()
     if first > pinned.FirstParameter() or last < pinned.LastParameter():
@@ -121,6 +126,22 @@ def _pinned(curve, first: float, last: float, targets, distance, cls, counts: Pi
     counts.ends += sum(wanted)
     counts.largest_gap = max(counts.largest_gap, max(gaps))
     return pinned
+
+
+def _as_bspline(curve, first: float, last: float):
+    """A line (3-D or 2-D, or either trimmed) on [first, last] as the B-spline of degree 1 it
+    is, so that its ends can be pinned; None for any other curve. The booleans make lines
+    where a lattice face meets a body's planar face, and leave their ends off the vertices
+    like any other curve's: on the STL sphere's fill, 18 line ends up to 4.8e-4 mm off. OCCT's
+    reader then re-projected the line onto the lattice face, and the new pcurve opened the
+    face's loop in (u, v) by 1.3e-4: five faces' areas moved by 3e-4 and the solid's
+    re-read volume by 1.4e-6."""
+    basis = curve.BasisCurve() if hasattr(curve, "BasisCurve") else curve
+    if isinstance(basis, Geom_Line):
+        return GeomConvert.CurveToBSplineCurve_s(Geom_TrimmedCurve(curve, first, last))
+    if isinstance(basis, Geom2d_Line):
+        return Geom2dConvert.CurveToBSplineCurve_s(Geom2d_TrimmedCurve(curve, first, last))
+    return None
 
 
 def _pin_curve(edge: TopoDS_Edge, ends, builder: BRep_Builder, counts: PinnedEnds) -> bool:
