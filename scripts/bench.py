@@ -7,7 +7,9 @@
 Every case is `tpms-cad unitcell|lattice ... --json --quiet -o case.step` in a fresh process,
 timed from its start (Python start-up, imports and the level solve included) to its exit; its
 peak memory is the largest sum of the proportional set sizes of the command and the processes it
-forks (budget.run_measured; one case at a time, in a worker process of its own). Writes
+forks (budget.run_measured; one case at a time, in a worker process of its own). Unit cells
+run in rounds (every cell case once per round, REPEATS rounds), each round after a fixed probe
+of the machine's speed, so that a slow minute shows instead of landing on one row. Writes
 docs/benchmarks.md, which the README quotes. Speed and size targets live here, not in tests.
 """
 
@@ -32,7 +34,8 @@ from tpms_cad import __version__  # noqa: E402
 from tpms_cad.budget import run_measured  # noqa: E402
 
 CLI = [sys.executable, "-m", "tpms_cad.cli"]
-REPEATS = 3  # unit cells: the median of this many runs
+REPEATS = 5  # unit cells: the median of this many runs (a cell's few seconds vary by +-15 % here)
+PROBE = "s = 0\nfor i in range(6_000_000):\n    s += i * i"  # the machine's speed in a minute: see probe_seconds
 FILL_HEADING = "## Implant-shaped fills (tpms-cad fill)"
 
 # implant-shaped fills (issue 11): (label, fill arguments)
@@ -92,9 +95,9 @@ def _fill_table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def run_case(case: tuple[str, float, int, float | None]) -> dict:
-    """One command in a child process; its peak memory is budget.run_measured's (the PSS of the
-    command and its own children, summed)."""
+def run_once(case: tuple[str, float, int, float | None]) -> dict:
+    """One run of a case's command in a child process; its peak memory is
+    budget.run_measured's (the PSS of the command and its own children, summed)."""
     name, porosity, cells, tolerance = case
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "case.step")
@@ -102,17 +105,12 @@ def run_case(case: tuple[str, float, int, float | None]) -> dict:
         cmd += ["--type", name, "--porosity", str(porosity), "--json", "--quiet", "-o", out]
         if tolerance is not None:
             cmd += ["--tolerance", f"{tolerance:g}"]
-        walls, peaks = [], []
-        for _ in range(REPEATS if cells == 1 else 1):  # a cell's few seconds vary by +-15 % here
-            t0 = time.perf_counter()
-            proc, peak = run_measured(CLI + cmd)
-            walls.append(time.perf_counter() - t0)
-            peaks.append(peak / 1e6)
-        wall = sorted(walls)[len(walls) // 2]
-        peak = max(peaks)
+        t0 = time.perf_counter()
+        proc, peak = run_measured(CLI + cmd)
+        wall = time.perf_counter() - t0
         size = os.path.getsize(out) if os.path.exists(out) else 0
     row = {"type": name, "porosity": porosity, "cells": cells, "tolerance": tolerance, "wall_s": wall,
-           "peak_mb": peak, "step_mb": size / 1e6, "ok": proc.returncode == 0,
+           "walls": [wall], "peak_mb": peak / 1e6, "step_mb": size / 1e6, "ok": proc.returncode == 0,
            "command": "tpms-cad " + " ".join(cmd[:-2] + ["-o", "case.step"])}
     if proc.returncode == 0:
         rep = json.loads(proc.stdout)
@@ -123,9 +121,43 @@ def run_case(case: tuple[str, float, int, float | None]) -> dict:
                    tolerance=rep["parameters"]["tolerance"], valid=not rep["failures"])
     else:
         row["error"] = (proc.stderr.strip().splitlines() or ["?"])[-1]
-    print(f"{name:10} N={cells} tol={row['tolerance']}  {wall:6.1f} s  {row['step_mb']:7.2f} MB  "
-          f"peak {peak:6.0f} MB  {row.get('faces', '-')} faces  ok {row['ok']}", flush=True)
     return row
+
+
+def _printed(row: dict) -> dict:
+    walls = "/".join(f"{w:.1f}" for w in row["walls"])
+    print(f"{row['type']:10} N={row['cells']} tol={row['tolerance']}  {walls} s  {row['step_mb']:7.2f} MB  "
+          f"peak {row['peak_mb']:6.0f} MB  {row.get('faces', '-')} faces  ok {row['ok']}", flush=True)
+    return row
+
+
+def probe_seconds() -> float:
+    """Seconds of PROBE (pure Python on one core) in a fresh process: how fast this machine was
+    in that minute. On the 2-core machines here it has ranged 0.78-1.38 s within one minute,
+    and a cell's seconds move with it."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", PROBE], check=True)
+    return time.perf_counter() - t0
+
+
+def run_cells(pool: ProcessPoolExecutor, cases: list[tuple], repeats: int) -> tuple[list[dict], list[float]]:
+    """Unit cells in rounds: each round runs every case once (the probe first), so a slow minute
+    falls on one run of many cases instead of on all runs of one. Each case's row is its median
+    run, with every run's wall time kept. Returns the rows and the probe's seconds per round."""
+    runs: list[list[dict]] = [[] for _ in cases]
+    probes = []
+    for _ in range(repeats):
+        probes.append(probe_seconds())
+        for k, row in enumerate(pool.map(run_once, cases)):
+            runs[k].append(row)
+    rows = []
+    for case_runs in runs:
+        order = sorted(range(len(case_runs)), key=lambda i: case_runs[i]["wall_s"])
+        row = dict(case_runs[order[len(order) // 2]])
+        row["walls"] = [r["wall_s"] for r in case_runs]
+        row["peak_mb"] = max(r["peak_mb"] for r in case_runs)
+        rows.append(_printed(row))
+    return rows, probes
 
 
 def _table(rows: list[dict], tolerance_column: bool) -> list[str]:
@@ -135,11 +167,12 @@ def _table(rows: list[dict], tolerance_column: bool) -> list[str]:
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
         tol = f"{r['tolerance']:.0e} | " if tolerance_column else ""
+        wall = f"{r['wall_s']:.1f}" + (f" ({min(r['walls']):.1f}-{max(r['walls']):.1f})" if len(r["walls"]) > 1 else "")
         if not r["ok"]:
-            lines.append(f"| {r['type']} | {r['cells']}³ | {tol}{r['wall_s']:.1f} | failed: {r['error']} |")
+            lines.append(f"| {r['type']} | {r['cells']}³ | {tol}{wall} | failed: {r['error']} |")
             continue
         lines.append(
-            f"| {r['type']} | {r['cells']}³ | {tol}{r['wall_s']:.1f} | {r['step_mb']:.2f} "
+            f"| {r['type']} | {r['cells']}³ | {tol}{wall} | {r['step_mb']:.2f} "
             f"| {r['faces']} ({r['bspline']} + {r['planar']}) | {r['deviation']:.1e} | {r['edge_tol']:.1e} "
             f"| {r['vf_error']:+.1e} | {r['valid']} | {r['peak_mb']:.0f} |")
     return lines
@@ -168,10 +201,15 @@ def main() -> None:
     if args.only_fills:
         main_cases, tol_cases = [], []
     fills = [] if args.no_fills else FILLS
+    cases = main_cases + tol_cases
+    cell_cases = [case for case in cases if case[2] == 1]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs, max_tasks_per_child=1) as pool:
-        rows = list(pool.map(run_case, main_cases + tol_cases))
+        cell_rows, probes = run_cells(pool, cell_cases, REPEATS) if cell_cases else ([], [])
+        lattice_rows = [_printed(row) for row in pool.map(run_once, [case for case in cases if case[2] != 1])]
         fill_rows = list(pool.map(run_fill, fills))
+    by_case = dict(zip(cell_cases, cell_rows)) | dict(zip([case for case in cases if case[2] != 1], lattice_rows))
+    rows = [by_case[case] for case in cases]
     wall = time.perf_counter() - t0
     lines = [
         "# Benchmarks",
@@ -187,7 +225,12 @@ def main() -> None:
         "the cell size L; the default tolerance is 1e-3 L.",
         "",
     ]
-    lines[-2] += f" Unit-cell rows are the median of {REPEATS} runs."
+    if cell_cases:
+        lines[-2] += (f" Unit-cell rows are the median of {REPEATS} runs, made in rounds (each round runs"
+                      " every unit-cell case once, in the order of the tables), with the range of the runs in brackets.")
+        lines += [f"The machine's speed: a fixed pure-Python loop in its own process (`PROBE` in the script), timed "
+                  f"before each round, took {min(probes):.2f}-{max(probes):.2f} s (median "
+                  f"{sorted(probes)[len(probes) // 2]:.2f} s): where its range is wide, so are the rows' ranges.", ""]
     if main_cases:
         lines += _table(rows[: len(main_cases)], False)
     if tol_cases:
