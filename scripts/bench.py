@@ -132,11 +132,13 @@ def _printed(row: dict) -> dict:
 
 
 def probe_seconds() -> float:
-    """Seconds of PROBE (pure Python on one core) in a fresh process: how fast this machine was
-    in that minute. On the 2-core machines here it has ranged 0.78-1.38 s within one minute,
-    and a cell's seconds move with it."""
+    """Seconds of PROBE (pure Python) run on every core at once, one fresh process per core, the
+    slowest's: how fast this machine was in that minute, both cores of it, as a command uses
+    them. One core's loop has ranged 0.78-1.38 s here within a minute."""
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", PROBE], check=True)
+    procs = [subprocess.Popen([sys.executable, "-c", PROBE]) for _ in range(os.cpu_count() or 1)]
+    if any(proc.wait() != 0 for proc in procs):
+        raise RuntimeError("the speed probe failed")
     return time.perf_counter() - t0
 
 
@@ -178,6 +180,18 @@ def _table(rows: list[dict], tolerance_column: bool) -> list[str]:
     return lines
 
 
+def _commit() -> str:
+    """The checkout's commit, marked when the work tree differs from it."""
+    try:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "an unknown commit"
+    return head + (" with changes" if dirty else "")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--types", nargs="+", default=["primitive", "gyroid", "diamond", "iwp"])
@@ -203,19 +217,20 @@ def main() -> None:
     fills = [] if args.no_fills else FILLS
     cases = main_cases + tol_cases
     cell_cases = [case for case in cases if case[2] == 1]
+    lattice_cases = [case for case in cases if case[2] != 1]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs, max_tasks_per_child=1) as pool:
         cell_rows, probes = run_cells(pool, cell_cases, REPEATS) if cell_cases else ([], [])
-        lattice_rows = [_printed(row) for row in pool.map(run_once, [case for case in cases if case[2] != 1])]
+        lattice_rows = [_printed(row) for row in pool.map(run_once, lattice_cases)]
         fill_rows = list(pool.map(run_fill, fills))
-    by_case = dict(zip(cell_cases, cell_rows)) | dict(zip([case for case in cases if case[2] != 1], lattice_rows))
+    by_case = dict(zip(cell_cases, cell_rows)) | dict(zip(lattice_cases, lattice_rows))
     rows = [by_case[case] for case in cases]
     wall = time.perf_counter() - t0
     lines = [
         "# Benchmarks",
         "",
         f"Made by `{' '.join(['python scripts/bench.py', *sys.argv[1:]])}` on {datetime.now(timezone.utc):%Y-%m-%d}, "
-        f"tpms-cad {__version__}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"tpms-cad {__version__} at {_commit()}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}; {args.jobs} case(s) at a time, {wall / 60:.0f} min in all.",
         "",
         "Each row is one command as a user types it (`tpms-cad unitcell ...` or `tpms-cad lattice --cells N ...`,",
@@ -228,9 +243,9 @@ def main() -> None:
     if cell_cases:
         lines[-2] += (f" Unit-cell rows are the median of {REPEATS} runs, made in rounds (each round runs"
                       " every unit-cell case once, in the order of the tables), with the range of the runs in brackets.")
-        lines += [f"The machine's speed: a fixed pure-Python loop in its own process (`PROBE` in the script), timed "
-                  f"before each round, took {min(probes):.2f}-{max(probes):.2f} s (median "
-                  f"{sorted(probes)[len(probes) // 2]:.2f} s): where its range is wide, so are the rows' ranges.", ""]
+        lines += [f"The machine's speed: a fixed pure-Python loop (`PROBE` in the script) on every core at once, "
+                  f"one process per core, timed before each round, took {min(probes):.2f}-{max(probes):.2f} s (median "
+                  f"{sorted(probes)[len(probes) // 2]:.2f} s).", ""]
     if main_cases:
         lines += _table(rows[: len(main_cases)], False)
     if tol_cases:

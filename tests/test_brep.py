@@ -100,11 +100,42 @@ def test_a_fit_that_misses_its_share_is_fitted_again(monkeypatch):
     from tpms_cad import api
 
     monkeypatch.setattr(api, "SURFACE_SHARE", 2.0)
+    monkeypatch.setattr(api, "BIAS_MARGIN", 0.0)  # no refit before the check: the check's own is tested
     spec, first = built("gyroid", 0.7)
     result = build_brep(spec)
     assert result.fit_attempts > 1 and result.fit_share < 0.6
     assert result.check.deviation_max <= DEVIATION_SHARE * spec.tolerance < first.check.deviation_max * 10
     assert result.failures() == []
+
+
+def test_a_loose_tolerance_is_fitted_again_before_the_b_rep_is_made():
+    """At 1e-2 L the diamond cell's fewest poles bias the volume fraction past the refit gate.
+    The fit's own estimate of that bias (the fitted minus the exact heights over each chart)
+    has the checked bias's sign and a share of its size that BIAS_MARGIN covers, so the first
+    fit is made again before any B-rep (a refit after the assembly and checks cost 0.5-0.8 s
+    each), at the default tolerance's shares: the build then assembles and checks once, within
+    the gate, with a refit left for the check."""
+    from tpms_cad.api import BIAS_MARGIN, CURVE_SHARE, MAX_FITS, SURFACE_SHARE, _first_fit
+    from tpms_cad.brep.assemble import assemble_lattice
+    from tpms_cad.brep.cells import build_skeleton
+    from tpms_cad.brep.template import fit_template
+    from tpms_cad.progress import Progress
+
+    spec = make_spec("diamond", porosity=0.7, tolerance=1e-2)
+    sk = build_skeleton(spec)
+    fit = fit_template(sk, CURVE_SHARE * spec.tolerance, SURFACE_SHARE * spec.tolerance)
+    asm = assemble_lattice(sk, fit, spec.cells)
+    checked = (volume(asm.solids[0]) + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
+    estimate = fit.volume_bias / spec.cell_size ** 3
+    assert checked > FIT_FRACTION_ERROR and BIAS_MARGIN * estimate > FIT_FRACTION_ERROR
+    assert 1.0 < checked / estimate < 2 * BIAS_MARGIN
+    refitted = _first_fit(spec, None, Progress.quiet(), skeleton=sk)[1]
+    assert refitted.fits == 2 < MAX_FITS and refitted.share == pytest.approx(0.1)  # the default tolerance's shares
+    assert abs(BIAS_MARGIN * refitted.volume_bias / spec.cell_size ** 3) <= FIT_FRACTION_ERROR
+    result = build_brep(spec, skeleton=sk)
+    assert (result.fit_attempts, result.fit_share) == (2, refitted.share)  # no refit after the checks
+    whole = (result.check.volume + sum(result.dropped_fragments)) / spec.box_volume
+    assert abs(whole - spec.volume_fraction) <= FIT_FRACTION_ERROR and result.failures() == []
 
 
 def test_the_smallest_face_area_is_exact_whether_or_not_the_faces_are_meshed(monkeypatch):

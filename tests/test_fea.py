@@ -115,8 +115,8 @@ def test_cli_json(prism):
 
 @pytest.mark.slow
 def test_gyroid_2x2x2_matches_calculix():
-    """DESIGN.md: CalculiX 2.20 on the C3D10 mesh of the gyroid 0.7 2x2x2 lattice (gmsh size
-    0.1 mm, Ti-6Al-4V, 1 % strain) gave E_eff / E_s = 0.100."""
+    """A reference run outside the project: CalculiX 2.20 on the C3D10 mesh of the gyroid 0.7
+    2x2x2 lattice (gmsh size 0.1 mm, Ti-6Al-4V, 1 % strain) gave E_eff / E_s = 0.100."""
     import tempfile
     from pathlib import Path
 

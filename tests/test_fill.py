@@ -610,17 +610,20 @@ def test_pinning_makes_lines_b_splines_that_end_on_their_vertices(tmp_path):
     """A box with one corner moved 2e-4 mm off its three edges' lines (as a boolean leaves
     lines where the cut meets a body's planar face): pin_edge_ends makes each of those lines
     and its pcurves the degree-1 B-splines they are, with their ends on the vertex (the STL
-    sphere's fill re-read 1.4e-6 off in volume while its lines' ends were left alone); the other
-    nine edges keep their lines; the box is valid and its STEP file re-reads to the same volume."""
+    sphere's fill re-read 1.4e-6 off in volume while its lines' ends were left alone), each
+    still the same line between its ends (the tolerance grows by no more than the move); the
+    other nine edges keep their lines; the box is valid and its STEP file re-reads to the same
+    volume. A trimmed line converts as the line does."""
     from OCP.BRep import BRep_Builder, BRep_Tool
     from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
-    from OCP.Geom import Geom_BSplineCurve, Geom_Line
-    from OCP.gp import gp_Pnt
-    from OCP.TopAbs import TopAbs_EDGE, TopAbs_VERTEX
+    from OCP.Geom import Geom_BSplineCurve, Geom_Line, Geom_TrimmedCurve
+    from OCP.Geom2d import Geom2d_BSplineCurve
+    from OCP.gp import gp_Dir, gp_Pnt
+    from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_VERTEX
     from OCP.TopExp import TopExp, TopExp_Explorer
     from OCP.TopoDS import TopoDS
 
-    from tpms_cad.implant.edge_ends import GAP, pin_edge_ends
+    from tpms_cad.implant.edge_ends import GAP, _as_bspline, pin_edge_ends
 
     def shapes(shape, kind, cast):
         exp, out = TopExp_Explorer(shape, kind), []
@@ -631,21 +634,34 @@ def test_pinning_makes_lines_b_splines_that_end_on_their_vertices(tmp_path):
 
     box = BRepPrimAPI_MakeBox(10.0, 10.0, 10.0).Shape()
     corner = next(v for v in shapes(box, TopAbs_VERTEX, TopoDS.Vertex) if BRep_Tool.Pnt_s(v).Distance(gp_Pnt(10, 10, 10)) < 1e-9)
-    BRep_Builder().UpdateVertex(corner, gp_Pnt(10 + 2e-4, 10, 10), 1e-3)
+    shift = 2e-4 / np.sqrt(3)  # off all three lines that meet there
+    BRep_Builder().UpdateVertex(corner, gp_Pnt(10 + shift, 10 + shift, 10 + shift), 1e-3)
     pinned, counts = pin_edge_ends(box)
-    assert counts.left == 0 and counts.ends >= 3 and counts.largest_gap == pytest.approx(2e-4, rel=1e-6)
+    assert counts.left == 0 and counts.ends >= 3 * 3 and counts.largest_gap == pytest.approx(2e-4, rel=1e-6)
     kinds = {}
-    for edge in shapes(pinned, TopAbs_EDGE, TopoDS.Edge):
-        first, last = BRep_Tool.Range_s(edge)
-        curve = BRep_Tool.Curve_s(edge, first, last)
-        moved_end = any(BRep_Tool.Pnt_s(v).X() > 10 for v in (TopExp.FirstVertex_s(edge), TopExp.LastVertex_s(edge)))
-        kinds[moved_end] = kinds.get(moved_end, set()) | {type(curve)}
-        assert max(curve.Value(t).Distance(BRep_Tool.Pnt_s(v))
-                   for t, v in ((first, TopExp.FirstVertex_s(edge)), (last, TopExp.LastVertex_s(edge)))) <= GAP
-    assert kinds == {True: {Geom_BSplineCurve}, False: {Geom_Line}}
+    for face in shapes(pinned, TopAbs_FACE, TopoDS.Face):
+        surface = BRep_Tool.Surface_s(face)
+        for edge in shapes(face, TopAbs_EDGE, TopoDS.Edge):
+            first, last = BRep_Tool.Range_s(edge)
+            curve = BRep_Tool.Curve_s(edge, first, last)
+            moved = any(BRep_Tool.Pnt_s(v).X() > 10 for v in (TopExp.FirstVertex_s(edge), TopExp.LastVertex_s(edge)))
+            pcurve = BRep_Tool.CurveOnSurface_s(edge, face, first, last)
+            kinds.setdefault(moved, set()).add((type(curve), curve.Degree() if moved else None))
+            assert max(curve.Value(t).Distance(BRep_Tool.Pnt_s(v))
+                       for t, v in ((first, TopExp.FirstVertex_s(edge)), (last, TopExp.LastVertex_s(edge)))) <= GAP
+            if moved:
+                assert isinstance(pcurve, Geom2d_BSplineCurve) and pcurve.Degree() == 1
+                assert BRep_Tool.Tolerance_s(edge) <= 2.1e-4
+                for t in np.linspace(first, last, 5):  # the pcurve is where the 3-D curve is, at the same parameters
+                    uv = pcurve.Value(t)
+                    assert surface.Value(uv.X(), uv.Y()).Distance(curve.Value(t)) <= 2.1e-4
+    assert kinds == {True: {(Geom_BSplineCurve, 1)}, False: {(Geom_Line, None)}}
     assert occ_valid(pinned) and occ_free_edges(pinned) == 0
     export_step(pinned, tmp_path / "box.step")
     assert occ_volume(occ_read_step(tmp_path / "box.step")) == pytest.approx(occ_volume(pinned), rel=1e-9)
+    trimmed = _as_bspline(Geom_TrimmedCurve(Geom_Line(gp_Pnt(1, 2, 3), gp_Dir(0, 0, 1)), -2.5, 4.0), -2.5, 4.0)
+    assert (trimmed.Degree(), trimmed.NbPoles(), trimmed.FirstParameter(), trimmed.LastParameter()) == (1, 2, -2.5, 4.0)
+    assert trimmed.Value(1.0).Distance(gp_Pnt(1, 2, 4)) < 1e-12
 
 
 def test_the_fill_builds_the_cells_skeleton_once(monkeypatch):

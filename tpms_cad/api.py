@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import InputError, ValidationError
 from .progress import Progress
-from .spec import LatticeSpec, make_spec
+from .spec import DEFAULT_TOLERANCE, LatticeSpec, make_spec
 
 if TYPE_CHECKING:  # OCC and the B-rep modules load in build_brep: `tpms-cad stl` never needs them
     import trimesh
@@ -46,6 +46,13 @@ SURFACE_SHARE = 0.4
 CURVE_SHARE = 0.2
 DEVIATION_SHARE = 0.5  # what the independent check may find, as a share of the tolerance
 FIT_FRACTION_ERROR = 5e-4
+# The first fit's own estimate of the volume fraction's bias (TemplateFit.volume_bias), times
+# this, decides whether it is fitted once more before any B-rep is made: where the checked bias
+# passed the gate (the G and D 0.7 cells at 1e-2 and 3e-3 L) it was 2.1-2.9x the estimate, of
+# the same sign (docs/brep.md has the table). A bias the estimate misses is caught by the check
+# after the assembly, which has a refit left for it.
+BIAS_MARGIN = 2.5
+MAX_FITS = 3  # of a cell, the refits included
 MAX_FRACTION_ERROR = 1e-3  # the product's gate on |VF - target| (dropped fragments included)
 MAX_FUSE_VOLUME_ERROR = 1e-5  # |V(lattice + plates) / (V(lattice) + V(plates)) - 1| after the fuse
 
@@ -207,16 +214,43 @@ def _detached(sk: CellSkeleton) -> CellSkeleton:
 
 def _first_fit(spec: LatticeSpec, boxes: int | None, progress: Progress,
                skeleton: CellSkeleton | None = None) -> tuple[CellSkeleton, TemplateFit, dict[str, float]]:
-    """The skeleton (unless given) and its fit at the full shares of the tolerance, with the
-    seconds of each: numpy and scipy only, so it can run beside the import of OCP."""
+    """The skeleton (unless given) and its fit at the full shares of the tolerance, or at
+    smaller ones where its own estimate of the volume fraction's bias is past the gate (see
+    BIAS_MARGIN), with the seconds of each: numpy and scipy only, so it can run beside the
+    import of OCP."""
     from .brep.cells import build_skeleton
-    from .brep.template import fit_template
 
     t0 = time.perf_counter()
     sk = skeleton or build_skeleton(spec, m=boxes)
     t1 = time.perf_counter()
-    fit = fit_template(sk, CURVE_SHARE * spec.tolerance, SURFACE_SHARE * spec.tolerance, progress)
+    share, fits = 1.0, 1
+    fit = _fit_at(sk, spec, share, progress)
+    predicted = BIAS_MARGIN * fit.volume_bias / spec.cell_size ** 3
+    if abs(predicted) > FIT_FRACTION_ERROR:
+        # a loose tolerance whose fewest poles bias the volume fraction past the gate, fitted
+        # again before the assembly and checks that a refit after them costs. That bias does not
+        # fall with the shares until the fewest poles rise (the diamond cell at 1e-2 L: the same
+        # at 0.36 of them), so the fit goes no looser than the default tolerance, where every
+        # cell of the grid keeps the gate at its first fit.
+        share = min(_cut_share(share, predicted), DEFAULT_TOLERANCE * spec.cell_size / spec.tolerance)
+        fit, fits = _fit_at(sk, spec, share, progress), 2
+    fit.share, fit.fits = share, fits
     return sk, fit, {"skeleton": t1 - t0, "fit": time.perf_counter() - t1}
+
+
+def _fit_at(sk: CellSkeleton, spec: LatticeSpec, share: float, progress: Progress) -> TemplateFit:
+    """The cell's fit keeping `share` of each of the tolerance's shares."""
+    from .brep.template import fit_template
+
+    fit = fit_template(sk, share * CURVE_SHARE * spec.tolerance, share * SURFACE_SHARE * spec.tolerance, progress)
+    fit.share = share
+    return fit
+
+
+def _cut_share(share: float, fraction_error: float, over: float = 0.0) -> float:
+    """The shares for the next fit, after a volume-fraction error or a deviation `over` times
+    the check's share: both fall about as the fits' own error does."""
+    return share * max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fraction_error), 1e-300), 0.8 / max(over, 1e-300)))
 
 
 def _product_name(spec: LatticeSpec) -> str:
@@ -266,7 +300,6 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         from .analysis.verify import check_brep, volume
         from .brep.assemble import as_compound, assemble_lattice, sample_faces
         from .brep.plates import add_plates
-        from .brep.template import fit_template
         from .occtools import may_have_occt_threads
 
         if pending is not None:
@@ -277,12 +310,12 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
     finally:
         if pending is not None:
             pending.cancel()
-    share = 1.0
-    for attempt in range(1, 4):
-        if attempt > 1:
+    share, first = fit.share, fit.fits
+    for attempt in range(first, MAX_FITS + 1):
+        if attempt > first:
             t1 = time.perf_counter()
-            fit = fit_template(sk, share * CURVE_SHARE * spec.tolerance, share * SURFACE_SHARE * spec.tolerance,
-                               progress)
+            fit = _fit_at(sk, spec, share, progress)
+            fit.fits = attempt
             times["fit"] += time.perf_counter() - t1
         t1 = time.perf_counter()
         asm = assemble_lattice(sk, fit, spec.cells, keep_fragments=keep_fragments, progress=progress)
@@ -321,12 +354,11 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
             fuse_error = check.volume / (lattice_volume + spec.plates_volume) - 1.0
         fit_error = (check.volume - spec.plates_volume + sum(asm.dropped)) / spec.box_volume - spec.volume_fraction
         over = (check.deviation_max or 0.0) / (DEVIATION_SHARE * spec.tolerance)
-        if (abs(fit_error) <= FIT_FRACTION_ERROR and over <= 1.0) or attempt == 3:
+        if (abs(fit_error) <= FIT_FRACTION_ERROR and over <= 1.0) or attempt == MAX_FITS:
             break
         if prepared is not None:
             prepared.cancel()
-        # both fall about as the fit error does
-        share *= max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fit_error), 1e-300), 0.8 / max(over, 1e-300)))
+        share = _cut_share(share, fit_error, over)
     poles = max((int(np.prod(cs.poles)) for cs in fit.surfaces), default=0)
     result = BrepResult(spec, shape, check, asm.dropped, times, sk.m, poles, attempt, share, fuse_error, prepared)
     if prepared is not None:  # a result dropped unwritten stops its child

@@ -21,6 +21,7 @@ MAX_CELLS = 50
 # OCC's own precision is an absolute 1e-7 mm: edge tolerances never go below it, so every
 # tolerance must stay well above it; everything else in a build scales with the cell size.
 MIN_CELL_SIZE = 1e-3  # mm: its default tolerance (1e-3 L) is then 10x OCC's precision
+DEFAULT_TOLERANCE = 1e-3  # x cell size
 MAX_CELL_SIZE = 1e4  # mm
 MIN_TOLERANCE = 1e-6  # mm
 TOLERANCE_RANGE = (1e-5, 0.05)  # x cell size: finer fits need more poles than a fit may have
@@ -190,7 +191,7 @@ def make_spec(
     cell_size = check_cell_size(cell_size)
     cell_tuple = _cells(cells)
     if tolerance is None:
-        tolerance = 1e-3 * cell_size
+        tolerance = DEFAULT_TOLERANCE * cell_size
     tolerance = _finite_number("tolerance", tolerance)
     t_lo, t_hi = tolerance_range(cell_size)
     if not t_lo <= tolerance <= t_hi:

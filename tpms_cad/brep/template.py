@@ -28,6 +28,15 @@ class TemplateFit:
     pcurves: dict[tuple, SplineCurve]  # (chart, curve key, offset) -> (u, v) curve
     edge_gap: dict[tuple, float]  # curve key -> largest curve-surface gap over its charts
     curve_target: float  # what each level curve keeps (runs on the caps are fitted to it)
+    share: float = 1.0  # of the tolerance's shares, what the fits kept (api's refits cut it)
+    fits: int = 1  # how many fits of the cell it took to get here, this one included
+
+    @property
+    def volume_bias(self) -> float:
+        """The cell's material volume (mm^3) the chart fits add, by their own estimate
+        (ChartSurface.bias; about 0.34-0.47 of the checked one where it matters, docs/brep.md):
+        divided by the cell's volume, the volume fraction's bias."""
+        return sum(cs.bias for cs in self.surfaces)
 
 
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
