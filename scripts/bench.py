@@ -154,8 +154,7 @@ def run_cells(pool: ProcessPoolExecutor, cases: list[tuple], repeats: int) -> tu
             runs[k].append(row)
     rows = []
     for case_runs in runs:
-        order = sorted(range(len(case_runs)), key=lambda i: case_runs[i]["wall_s"])
-        row = dict(case_runs[order[len(order) // 2]])
+        row = dict(sorted(case_runs, key=lambda r: r["wall_s"])[len(case_runs) // 2])
         row["walls"] = [r["wall_s"] for r in case_runs]
         row["peak_mb"] = max(r["peak_mb"] for r in case_runs)
         rows.append(_printed(row))

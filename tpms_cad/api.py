@@ -223,8 +223,7 @@ def _first_fit(spec: LatticeSpec, boxes: int | None, progress: Progress,
     t0 = time.perf_counter()
     sk = skeleton or build_skeleton(spec, m=boxes)
     t1 = time.perf_counter()
-    share, fits = 1.0, 1
-    fit = _fit_at(sk, spec, share, progress)
+    fit = _fit_at(sk, spec, 1.0, progress)
     predicted = BIAS_MARGIN * fit.volume_bias / spec.cell_size ** 3
     if abs(predicted) > FIT_FRACTION_ERROR:
         # a loose tolerance whose fewest poles bias the volume fraction past the gate, fitted
@@ -232,9 +231,9 @@ def _first_fit(spec: LatticeSpec, boxes: int | None, progress: Progress,
         # fall with the shares until the fewest poles rise (the diamond cell at 1e-2 L: the same
         # at 0.36 of them), so the fit goes no looser than the default tolerance, where every
         # cell of the grid keeps the gate at its first fit.
-        share = min(_cut_share(share, predicted), DEFAULT_TOLERANCE * spec.cell_size / spec.tolerance)
-        fit, fits = _fit_at(sk, spec, share, progress), 2
-    fit.share, fit.fits = share, fits
+        share = min(_cut_share(1.0, predicted), DEFAULT_TOLERANCE * spec.cell_size / spec.tolerance)
+        fit = _fit_at(sk, spec, share, progress)
+        fit.fits = 2
     return sk, fit, {"skeleton": t1 - t0, "fit": time.perf_counter() - t1}
 
 

@@ -169,19 +169,19 @@ def _chart_data(sk: CellSkeleton, chart: Chart, origin, e1, e2, w, grid: int) ->
     lo, hi = lo - margin, hi + margin
     us = np.linspace(lo[0], hi[0], grid + 2)[1:-1]
     vs = np.linspace(lo[1], hi[1], grid + 2)[1:-1]
+    du, dv = float(us[1] - us[0]), float(vs[1] - vs[0])
     G = np.stack(np.meshgrid(us, vs, indexing="ij"), axis=-1).reshape(-1, 2)
     G = G[points_in_poly(G, b_uv)]
     if len(G):
         _, near = cKDTree(m_uv).query(G)
         base = origin + G @ frame.T
-        spacing = float(max(us[1] - us[0], vs[1] - vs[0]))
-        t, ok = _newton_heights(sk, level, base, w, m_h[near], 4.0 * spacing)
+        t, ok = _newton_heights(sk, level, base, w, m_h[near], 4.0 * max(du, dv))
         G, t = G[ok], t[ok]
     else:
         t = np.zeros(0)
     step = max(1, len(m_uv) // 600)
     return _ChartData(np.concatenate([b_uv, G]), np.concatenate([b_h, t]), len(b_uv), lo, hi, m_uv[::step],
-                      float((us[1] - us[0]) * (vs[1] - vs[0])))
+                      du * dv)
 
 
 def _newton_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndarray, t0: np.ndarray,
