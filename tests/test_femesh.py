@@ -123,25 +123,25 @@ def test_a_mesh_below_the_quality_bar_is_not_written(tmp_path, step_file):
 
 
 def test_a_few_poor_tets_are_meshed_again_finer_round_them(tmp_path, step_file):
-    """The gyroid 0.7 cell's first mesh has one tet below SICN 0.31 (0.309 of 6,503): meshed
+    """The gyroid 0.7 cell's first mesh has one tet below SICN 0.29 (0.274 of 6,517): meshed
     again with size / 3 round it, none is, and the note gives the counts. With the bar at 0.36
     the 11 below it are more than REFINE_MAX_SHARE of the tets: refused as before."""
     from tpms_cad.mesh.tets import REFINE_MAX_SHARE
 
     _, step = _step(step_file, "gyroid", 0.7)
-    m = tet_mesh(step, tmp_path / "g.msh", cell_size=1.0, min_sicn=0.31)
-    assert m.sicn_min >= 0.31 and m.poor_elements == 0
+    m = tet_mesh(step, tmp_path / "g.msh", cell_size=1.0, min_sicn=0.29)
+    assert m.sicn_min >= 0.29 and m.poor_elements == 0
     refined = [n for n in m.notes if "meshed again finer round them" in n]
     assert refined and refined[0].endswith("1 -> 0 poor tets"), m.notes
     with pytest.raises(ValidationError, match=r"elements with SICN below 0.36") as failed:
         tet_mesh(step, tmp_path / "h.msh", cell_size=1.0, min_sicn=0.36)
     poor = int(str(failed.value).split("(")[1].split()[0])
-    assert poor > REFINE_MAX_SHARE * 6503 and not (tmp_path / "h.msh").exists()
+    assert poor > REFINE_MAX_SHARE * 6517 and not (tmp_path / "h.msh").exists()
     assert "meshed again" not in str(failed.value)  # not tried: too many
 
 
 def test_a_refusal_after_refining_says_it_was_tried(tmp_path, step_file, monkeypatch):
-    """With the refinement made powerless (size / 1 round the poor tet), the one tet below 0.31
+    """With the refinement made powerless (size / 1 round the poor tet), the one tet below 0.29
     stays through every round, and the refusal gives the counts."""
     import tpms_cad.mesh.tets as tets
 
@@ -149,7 +149,7 @@ def test_a_refusal_after_refining_says_it_was_tried(tmp_path, step_file, monkeyp
     _, step = _step(step_file, "gyroid", 0.7)
     with pytest.raises(ValidationError, match=r"meshed again finer round them: 1 -> 1 -> 1 -> 1 poor tets\); "
                                               r"nothing written"):
-        tet_mesh(step, tmp_path / "g.msh", cell_size=1.0, min_sicn=0.31)
+        tet_mesh(step, tmp_path / "g.msh", cell_size=1.0, min_sicn=0.29)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -181,24 +181,24 @@ def _mesh_refused_at(tmp_path, step_file, monkeypatch, bar: float, refused_call:
 
 
 def test_a_refused_finer_mesh_keeps_the_better_mesh_gmsh_made(tmp_path, step_file, monkeypatch):
-    """The gyroid 0.7 cell at bar 0.33 refines 3 -> 2 -> 3 -> 8. If gmsh refuses the second
-    round's mesh, the first round's (2 poor tets) is made again and judged, not the first mesh
-    (3); if it refuses the first round's, the first."""
-    m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.33, 2, "a.msh")
-    assert m.poor_elements == 2, m.notes
-    assert any(n.endswith("3 -> 2 poor tets; gmsh could not mesh finer again, so the mesh with 2 is kept")
+    """The gyroid 0.7 cell at bar 0.34 refines 7 -> 3 -> 1 -> 2. If gmsh refuses the second
+    round's mesh, the first round's (3 poor tets) is made again and judged, not the first mesh
+    (7); if it refuses the first round's, the first."""
+    m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.34, 2, "a.msh")
+    assert m.poor_elements == 3, m.notes
+    assert any(n.endswith("7 -> 3 poor tets; gmsh could not mesh finer again, so the mesh with 3 is kept")
                for n in m.notes), m.notes
-    m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.33, 1, "b.msh")
-    assert m.poor_elements == 3 and any("so the first mesh is kept" in n for n in m.notes), m.notes
+    m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.34, 1, "b.msh")
+    assert m.poor_elements == 7 and any("so the first mesh is kept" in n for n in m.notes), m.notes
 
 
 @pytest.mark.slow
 def test_a_refused_finer_mesh_keeps_the_best_mesh_not_the_last(tmp_path, step_file, monkeypatch):
-    """At bar 0.36 the rounds go 11 -> 7 -> 19 (-> 44): a round can make more poor tets than the
-    one before. gmsh refusing the third finer mesh leaves the mesh with 7, not the one with 19."""
+    """At bar 0.36 the rounds go 11 -> 9 -> 14 (-> 38): a round can make more poor tets than the
+    one before. gmsh refusing the third finer mesh leaves the mesh with 9, not the one with 14."""
     m = _mesh_refused_at(tmp_path, step_file, monkeypatch, 0.36, 3, "a.msh")
-    assert m.poor_elements == 7, m.notes
-    assert any(n.endswith("11 -> 7 -> 19 poor tets; gmsh could not mesh finer again, so the mesh with 7 is kept")
+    assert m.poor_elements == 9, m.notes
+    assert any(n.endswith("11 -> 9 -> 14 poor tets; gmsh could not mesh finer again, so the mesh with 9 is kept")
                for n in m.notes), m.notes
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..progress import Progress
+from .chart_symmetry import cell_maps, chart_images, curve_images, mapped_curve, mapped_pcurves, mapped_surface
 from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve
 from .pool import ordered_map
@@ -42,29 +43,48 @@ class TemplateFit:
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
                  progress: Progress | None = None) -> TemplateFit:
     """Curves, chart surfaces and the pcurves of the curves on the charts (the curves, then the
-    charts, on every core: see pool.py)."""
+    charts, on every core: see pool.py). A chart that is a symmetric image of an earlier one
+    takes that one's surface, mapped (chart_symmetry.py), and only its pcurves are fitted."""
     progress = progress or Progress.quiet()
-    keys = list(sk.curves)
-    curves = dict(zip(keys, ordered_map(lambda i: fit_level_curve(sk, sk.curves[keys[i]], curve_target)[0],
-                                        len(keys))))
+    maps = cell_maps(sk)
+    curve_maps = curve_images(sk, maps)
+    own = [key for key in sk.curves if key not in curve_maps]
+    fitted_curves = dict(zip(own, ordered_map(lambda i: fit_level_curve(sk, sk.curves[own[i]], curve_target)[0],
+                                              len(own))))
+    curves: dict[tuple, SplineCurve] = {}
+    for key, curve in sk.curves.items():  # an image's source comes before it
+        image = curve_maps.get(key)
+        curves[key] = fitted_curves[key] if image is None else mapped_curve(curves[image.source], image, curve)
     L = sk.spec.cell_size
 
-    def fit_one(index: int) -> tuple[ChartSurface, list[tuple[SplineCurve, float]]]:
-        chart = sk.charts[index]
-        cs = fit_chart(sk, chart, surface_target)
-        batch = [(curves[use.key], np.array(use.offset, dtype=float) * L) for use in chart.loop]
-        found = cs.pcurves(batch)
+    def pcurves_on(index: int, cs: ChartSurface) -> list[tuple[SplineCurve, float]]:
+        found = cs.pcurves([(curves[use.key], np.array(use.offset, dtype=float) * L) for use in sk.charts[index].loop])
         cs.height.__dict__.pop("_spline", None)  # a cached evaluator: rebuilt on use, not shipped
-        return cs, found
+        return found
 
+    def fit_one(index: int) -> tuple[ChartSurface, list[tuple[SplineCurve, float]]]:
+        cs = fit_chart(sk, sk.charts[index], surface_target)
+        return cs, pcurves_on(index, cs)
+
+    chart_maps = chart_images(sk, maps)
+    sources = [i for i in range(len(sk.charts)) if i not in chart_maps]
+    done: dict[int, tuple[ChartSurface, list]] = {}
+    with progress.bar("fitting B-spline surfaces", total=len(sk.charts)) as bar:
+        for index, result in zip(sources, ordered_map(lambda k: fit_one(sources[k]), len(sources))):
+            done[index] = result
+            bar.update()
+        for index, image in chart_maps.items():
+            cs = mapped_surface(done[image.source][0], image)
+            found = mapped_pcurves(sk, curves, image, index, done[image.source][1])
+            done[index] = cs, found if found is not None else pcurves_on(index, cs)
+            bar.update()
     surfaces = []
     pcurves: dict[tuple, SplineCurve] = {}
     gap: dict[tuple, float] = {key: 0.0 for key in curves}
-    with progress.bar("fitting B-spline surfaces", total=len(sk.charts)) as bar:
-        for index, (cs, found) in enumerate(ordered_map(fit_one, len(sk.charts))):
-            surfaces.append(cs)
-            for use, (pcurve, distance) in zip(sk.charts[index].loop, found):
-                pcurves[(index, use.key, use.offset)] = pcurve
-                gap[use.key] = max(gap[use.key], distance)
-            bar.update()
+    for index in range(len(sk.charts)):
+        cs, found = done[index]
+        surfaces.append(cs)
+        for use, (pcurve, distance) in zip(sk.charts[index].loop, found):
+            pcurves[(index, use.key, use.offset)] = pcurve
+            gap[use.key] = max(gap[use.key], distance)
     return TemplateFit(curves, surfaces, pcurves, gap, curve_target)
