@@ -49,31 +49,42 @@ def test_the_gyroids_inversion_swaps_its_levels_and_a_solid_network_cannot_use_i
     assert chart_symmetry._level_map([0.4], -1) is None
 
 
-@pytest.fixture(scope="module")
-def diamond_fit():
-    spec = make_spec("diamond", porosity=0.7)
+@pytest.fixture(scope="module", params=["diamond", "gyroid", "primitive", "iwp"])
+def cell_fit(request):
+    spec = make_spec(request.param, porosity=0.7)
     sk = build_skeleton(spec)
     return sk, fit_template(sk, CURVE_TARGET, SURFACE_TARGET)
 
 
-def test_most_of_the_diamonds_charts_and_curves_are_mapped(diamond_fit):
-    sk, _ = diamond_fit
+def test_most_of_the_diamonds_charts_and_curves_are_mapped():
+    sk = build_skeleton(make_spec("diamond", porosity=0.7))
     maps = chart_symmetry.cell_maps(sk)
     charts = chart_symmetry.chart_images(sk, maps)
     curves = chart_symmetry.curve_images(sk, maps)
     assert len(charts) >= 0.8 * len(sk.charts) and len(curves) >= 0.9 * len(sk.curves)
     assert all(image.source not in charts for image in charts.values())  # every source is fitted
+    assert all(image.source not in curves for image in curves.values())
 
 
-def test_a_mapped_surface_keeps_its_own_charts_level_set(diamond_fit):
-    """The image chart's own marching-cubes vertices, projected on the mapped surface, lie on
-    the level set to the surface's target: a wrong frame or a missed u-v swap puts it elsewhere."""
-    sk, fit = diamond_fit
+def test_the_gyroids_level_swapping_maps_carry_charts_between_its_two_surfaces():
+    sk = build_skeleton(make_spec("gyroid", porosity=0.7))
     images = chart_symmetry.chart_images(sk, chart_symmetry.cell_maps(sk))
-    assert any(np.linalg.det(image.R) < 0 for image in images.values())  # reflections are checked too
+    assert any(sk.charts[i].level != sk.charts[image.source].level for i, image in images.items())
+
+
+def test_a_mapped_surface_keeps_its_own_charts_level_set_and_faces_outward(cell_fit):
+    """The image chart's own marching-cubes vertices, projected on the mapped surface, lie on
+    the level set to the surface's target: a wrong frame or a missed u-v swap puts it elsewhere.
+    Its frame is right-handed and w points along the chart's outward normals (the assembly
+    orients the loop by w), so a flipped image would fail here."""
+    sk, fit = cell_fit
+    images = chart_symmetry.chart_images(sk, chart_symmetry.cell_maps(sk))
+    assert images and any(np.linalg.det(image.R) < 0 for image in images.values())  # reflections too
     surf = sk.spec.surface
     for index in images:
         chart, cs = sk.charts[index], fit.surfaces[index]
+        assert np.cross(cs.e1, cs.e2) @ cs.w == pytest.approx(1.0)
+        assert np.min(chart.mesh_normals @ cs.w) > 0.0
         points = cs.points(cs.project(chart.mesh_vertices))
         f, g = surf.field_and_gradient(points, 1.0)
         distance = np.abs(f - sk.levels[chart.level]) / np.linalg.norm(g, axis=1)
@@ -81,25 +92,26 @@ def test_a_mapped_surface_keeps_its_own_charts_level_set(diamond_fit):
         assert np.linalg.norm(points - chart.mesh_vertices, axis=1).max() < 0.02  # the same piece
 
 
-def test_mapped_pcurves_run_with_their_curves_on_the_mapped_surface(diamond_fit):
+def test_mapped_pcurves_run_with_their_curves_on_the_mapped_surface(cell_fit):
     """Each pcurve of an image chart, put on its surface, follows its 3-D curve at the same
     parameters to the gap it records: a reversed or unswapped pcurve would be far off."""
-    sk, fit = diamond_fit
+    sk, fit = cell_fit
+    L = sk.spec.cell_size
     images = chart_symmetry.chart_images(sk, chart_symmetry.cell_maps(sk))
     for index in images:
         cs = fit.surfaces[index]
         for use in sk.charts[index].loop:
             curve, pcurve = fit.curves[use.key], fit.pcurves[(index, use.key, use.offset)]
             t = curve.samples(32)
-            gap = np.linalg.norm(cs.points(pcurve(t)) - (curve(t) + np.array(use.offset)), axis=1).max()
+            gap = np.linalg.norm(cs.points(pcurve(t)) - (curve(t) + np.array(use.offset) * L), axis=1).max()
             assert gap <= fit.edge_gap[use.key] * (1 + 1e-9) + 1e-12
             assert gap <= CURVE_TARGET + SURFACE_TARGET  # a wrong map is off by the chart's size
 
 
-def test_mapped_curves_lie_on_the_level_set_and_end_on_their_roots(diamond_fit):
-    sk, fit = diamond_fit
+def test_mapped_curves_lie_on_the_level_set_and_end_on_their_roots(cell_fit):
+    sk, fit = cell_fit
     images = chart_symmetry.curve_images(sk, chart_symmetry.cell_maps(sk))
-    assert any(image.reversed for image in images.values())
+    assert images and any(image.reversed for image in images.values())
     for key in images:
         curve, fitted = sk.curves[key], fit.curves[key]
         assert curve_distance(sk, curve, fitted) <= CURVE_TARGET
@@ -113,3 +125,17 @@ def test_cut_planes_that_are_not_mirror_symmetric_map_nothing():
     assert chart_symmetry.cell_maps(sk)
     sk.planes = np.array([0, 12, 40, 64, 88, 96])  # 12 would need 84 for x -> L - x
     assert chart_symmetry.cell_maps(sk) == []
+
+
+def test_a_curve_maps_only_onto_a_curve_of_the_mapped_face():
+    """Two faces of one plane that share an edge may hold arcs between the same two roots: the
+    image's face is told by the mapped rectangle, not by the plane alone."""
+    sk = build_skeleton(make_spec("diamond", porosity=0.7))
+    maps = chart_symmetry.cell_maps(sk)
+    key, image = next(iter(chart_symmetry.curve_images(sk, maps).items()))
+    source, curve = sk.curves[image.source], sk.curves[key]
+    assert chart_symmetry._same_face(sk, source, curve, image.R, image.t)
+    axis, q, pb, pc = curve.face
+    neighbour = type(curve)(curve.level, (axis, q, (pb + 1) % sk.m, pc), curve.index, curve.start, curve.end,
+                            curve.points)  # the same plane and points, filed under the next face
+    assert not chart_symmetry._same_face(sk, source, neighbour, image.R, image.t)

@@ -6,12 +6,14 @@ under 6 (three with F o R = -F, which swap its two level surfaces). Their cut pl
 mirror-symmetric, so such a map carries boxes onto boxes and a chart onto another chart of the
 same skeleton. A chart's surface is then the image of the other's: its poles mapped by the
 isometry are the exact image, as good a fit of the image chart as a fit of its own (the level
-set maps onto itself). The diamond cell's 152 charts fall into 23 classes, I-WP's 132 into 33.
+set maps onto itself). The diamond cell at porosity 0.7 fits 23 of its 152 charts and 28 of its
+441 curves (docs/brep.md has the other types).
 
-A chart counts as an image only when its loop's corners (the exact roots its curves end at) are
-the mapped corners of the other's, one for one, to 1e-9 L, on the mapped level: each root ends
-one level curve per box face, so the corners fix the loop and the loop fixes the chart. Charts
-that the skeleton's merges or its numerics made unlike their partners are fitted on their own.
+A chart counts as an image only when its loop's corners (the exact roots its curves start at)
+are the mapped corners of the other's, one for one, to 1e-9 L, on the mapped level, and its
+marching-cubes centre and normal axis are the mapped ones too; a curve, when its roots are the
+mapped roots on the mapped face. Charts and curves that the
+skeleton's merges or its numerics made unlike their partners are fitted on their own.
 
 A map counts as a symmetry when F o R = +-F at random points to 1e-12 of |F|'s scale (the
 test of field/symmetry.py); one with -F only where the network's levels are symmetric (+-c).
@@ -32,12 +34,13 @@ from .topology import CellSkeleton, Chart, element
 
 _TEST_POINTS = 48
 _MATCH = 1e-9  # of L: how close a mapped corner must land on the image's corner
+_BUCKET = 1e-6  # of L: the grid the look-up files mapped centres on (a miss only costs a fit)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Image:
     """An element that is source's image under p -> R p + t (R a signed permutation, t in L Z^3);
-    reversed: a curve whose start is the image of the source's end."""
+    reversed (curves only): its start is the image of the source's end."""
 
     source: int | tuple
     R: np.ndarray
@@ -63,6 +66,7 @@ def axis_symmetries(surface: Surface) -> tuple[tuple[np.ndarray, int], ...]:
             mapped = surface.value(Q[:, 0], Q[:, 1], Q[:, 2])
             for s in (1, -1):
                 if np.max(np.abs(mapped - s * base)) <= 1e-12 * scale:
+                    R.flags.writeable = False  # cached: shared by every caller
                     found.append((R, s))
     return tuple(found)
 
@@ -87,7 +91,8 @@ def cell_maps(sk: CellSkeleton) -> list[tuple[np.ndarray, list[int]]]:
     maps = []
     for R, s in axis_symmetries(sk.spec.surface):
         level_map = _level_map(sk.levels, s)
-        if level_map is not None:
+        # the material's side must map too: outward = sign * grad F, and grad F turns with s
+        if level_map is not None and all(sk.signs[j] == s * sk.signs[i] for i, j in enumerate(level_map)):
             maps.append((R, level_map))
     return maps
 
@@ -101,7 +106,8 @@ class _Finder:
         self._seen: dict[tuple, list[tuple]] = {}
 
     def _key(self, level: int, count: int, centre: np.ndarray) -> tuple:
-        return (level, count, *np.round((centre % self.L) / (1e3 * _MATCH * self.L)).astype(np.int64))
+        buckets = int(round(1.0 / _BUCKET))  # per L, wrapped: a centre at -1e-18 is at 0, not at L
+        return (level, count, *(np.round(centre / (_BUCKET * self.L)).astype(np.int64) % buckets))
 
     def candidates(self, level: int, points: np.ndarray) -> list[tuple]:
         return self._seen.get(self._key(level, len(points), points.mean(axis=0)), [])
@@ -112,9 +118,14 @@ class _Finder:
             self._seen.setdefault(self._key(level_map[level], len(points), R @ centre), []).append((source, R))
 
 
+def _whole_cells(mapped: np.ndarray, target: np.ndarray, L: float) -> np.ndarray:
+    """The t in L Z^3 that takes mapped points nearest to target points (their centres)."""
+    return L * np.round((target.mean(axis=0) - mapped.mean(axis=0)) / L)
+
+
 def _translation(mapped: np.ndarray, target: np.ndarray, L: float) -> np.ndarray | None:
     """t in L Z^3 with mapped + t = target point for point (to _MATCH L), or None."""
-    t = L * np.round((target.mean(axis=0) - mapped.mean(axis=0)) / L)
+    t = _whole_cells(mapped, target, L)
     if np.max(np.abs(mapped + t - target)) > _MATCH * L:
         return None
     return t
@@ -123,7 +134,7 @@ def _translation(mapped: np.ndarray, target: np.ndarray, L: float) -> np.ndarray
 def curve_images(sk: CellSkeleton, maps: list) -> dict[tuple, Image]:
     """Curve key -> the earlier curve it is the image of. A level curve on a box face is fixed by
     its two roots (each root ends one curve per face and level) and its face: the ends must map
-    onto the ends, and the source's middle point into the image's face plane."""
+    onto the ends, and the source's face onto the image's (_same_face)."""
     if not maps:
         return {}
     L = sk.spec.cell_size
@@ -131,15 +142,14 @@ def curve_images(sk: CellSkeleton, maps: list) -> dict[tuple, Image]:
     images: dict[tuple, Image] = {}
     for key, curve in sk.curves.items():
         ends = curve.points[[0, -1]]
-        axis = curve.face[0]
-        if np.linalg.norm(ends[1] - ends[0]) <= 1e3 * _MATCH * L:
+        if np.linalg.norm(ends[1] - ends[0]) <= _BUCKET * L:
             continue  # a closed curve: its ends do not fix it
         for source, R in finder.candidates(curve.level, ends):
             other = sk.curves[source].points
-            for reverse in (False, True):
+            for reverse in (False, True):  # t takes the ends' centre onto the ends' centre
                 mapped = other[[-1, 0] if reverse else [0, -1]] @ R.T
                 t = _translation(mapped, ends, L)
-                if t is not None and abs((R @ other[len(other) // 2] + t)[axis] - curve.points[0, axis]) <= _MATCH * L:
+                if t is not None and _same_face(sk, sk.curves[source], curve, R, t):
                     images[key] = Image(source, R, t, reverse)
                     break
             if key in images:
@@ -147,6 +157,27 @@ def curve_images(sk: CellSkeleton, maps: list) -> dict[tuple, Image]:
         else:
             finder.add(key, curve.level, ends)
     return images
+
+
+def _face_box(sk: CellSkeleton, face: tuple) -> np.ndarray:
+    """A template face's rectangle as its (min, max) corners (2, 3)."""
+    axis, q, pb, pc = face
+    b, c = (a for a in range(3) if a != axis)
+    box = np.empty((2, 3))
+    box[:, axis] = sk.node(q)
+    box[:, b] = sk.node(pb), sk.node(pb + 1)
+    box[:, c] = sk.node(pc), sk.node(pc + 1)
+    return box
+
+
+def _same_face(sk: CellSkeleton, source, curve, R: np.ndarray, t: np.ndarray) -> bool:
+    """Whether the source curve's face maps onto the curve's face (as rectangles, to _MATCH L):
+    two faces of one plane that share an edge may each hold an arc between the same two roots
+    on it. A joined curve (join.py) is filed under one face of its run: a run filed under
+    another face than its image's is fitted, not mapped."""
+    mapped = _face_box(sk, source.face) @ R.T + t
+    mapped = np.stack([mapped.min(axis=0), mapped.max(axis=0)])
+    return bool(np.max(np.abs(mapped - _face_box(sk, curve.face))) <= _MATCH * sk.spec.cell_size)
 
 
 def mapped_curve(fitted: SplineCurve, image: Image, curve) -> SplineCurve:
@@ -174,7 +205,9 @@ def _corners(sk: CellSkeleton, chart: Chart) -> np.ndarray:
 
 def chart_images(sk: CellSkeleton, maps: list) -> dict[int, Image]:
     """Chart index -> the earlier chart it is the image of: its loop's corners (the roots its
-    curves start at) are the source's, mapped, one for one, on the mapped level."""
+    curves start at) are the source's, mapped, one for one, on the mapped level; and, as a check
+    that the corners fix the chart, its marching-cubes centre is the mapped one (to 1e-3 L) and
+    its normal axis the mapped one (within 60 degrees)."""
     if not maps:
         return {}
     L = sk.spec.cell_size
@@ -185,8 +218,11 @@ def chart_images(sk: CellSkeleton, maps: list) -> dict[int, Image]:
         if len(corners) < 3:
             continue
         for source, R in finder.candidates(chart.level, corners):
-            t = _matched(_corners(sk, sk.charts[source]) @ R.T, corners, L)
-            if t is not None:
+            other = sk.charts[source]
+            t = _matched(_corners(sk, other) @ R.T, corners, L)
+            if (t is not None
+                    and np.linalg.norm(R @ other.mesh_vertices.mean(axis=0) + t - chart.mesh_vertices.mean(axis=0)) <= 1e-3 * L
+                    and float((R @ other.normal) @ chart.normal) > 0.5):
                 images[index] = Image(source, R, t)
                 break
         else:
@@ -196,7 +232,7 @@ def chart_images(sk: CellSkeleton, maps: list) -> dict[int, Image]:
 
 def _matched(mapped: np.ndarray, target: np.ndarray, L: float) -> np.ndarray | None:
     """The translation t in L Z^3 with mapped + t = target as point sets (to _MATCH L), or None."""
-    t = L * np.round((target.mean(axis=0) - mapped.mean(axis=0)) / L)
+    t = _whole_cells(mapped, target, L)
     d = np.linalg.norm((mapped + t)[:, None, :] - target[None, :, :], axis=2)
     nearest = d.argmin(axis=1)
     if d[np.arange(len(mapped)), nearest].max() > _MATCH * L or len(set(nearest.tolist())) != len(target):
@@ -239,7 +275,7 @@ def mapped_pcurves(sk: CellSkeleton, curves: dict[tuple, SplineCurve], image: Im
             if len(other) != len(poles):
                 continue
             for reverse in (False, True):
-                gap = float(np.max(np.abs((other[::-1] if reverse else other) - poles)))
+                gap = float(np.max(np.linalg.norm((other[::-1] if reverse else other) - poles, axis=1)))
                 if gap <= _MATCH * L and _same_knots(mine_knots[len(out)], theirs_knots[k], reverse):
                     hit = (k, reverse, gap)
                     break

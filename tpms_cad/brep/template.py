@@ -43,8 +43,9 @@ class TemplateFit:
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
                  progress: Progress | None = None) -> TemplateFit:
     """Curves, chart surfaces and the pcurves of the curves on the charts (the curves, then the
-    charts, on every core: see pool.py). A chart that is a symmetric image of an earlier one
-    takes that one's surface, mapped (chart_symmetry.py), and only its pcurves are fitted."""
+    charts, on every core: see pool.py). A curve or chart that is a symmetric image of an earlier
+    one takes that one's fit, mapped (chart_symmetry.py): a chart's pcurves too, where every
+    curve of its loop is the image of one of the source's; otherwise its pcurves are fitted."""
     progress = progress or Progress.quiet()
     maps = cell_maps(sk)
     curve_maps = curve_images(sk, maps)
