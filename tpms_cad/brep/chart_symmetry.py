@@ -6,7 +6,7 @@ under 6 (three with F o R = -F, which swap its two level surfaces). Their cut pl
 mirror-symmetric, so such a map carries boxes onto boxes and a chart onto another chart of the
 same skeleton. A chart's surface is then the image of the other's: its poles mapped by the
 isometry are the exact image, as good a fit of the image chart as a fit of its own (the level
-set maps onto itself). The diamond cell at porosity 0.7 fits 23 of its 152 charts and 28 of its
+set maps onto itself). The diamond cell at porosity 0.7 fits 23 of its 152 charts and 31 of its
 441 curves (docs/brep.md has the other types).
 
 A chart counts as an image only when its loop's corners (the exact roots its curves start at)
@@ -16,7 +16,8 @@ mapped roots on the mapped face. Charts and curves that the
 skeleton's merges or its numerics made unlike their partners are fitted on their own.
 
 A map counts as a symmetry when F o R = +-F at random points to 1e-12 of |F|'s scale (the
-test of field/symmetry.py); one with -F only where the network's levels are symmetric (+-c).
+test of field/symmetry.py); one with -F only where the network's levels are symmetric (+-c)
+and the material's side maps with them (a sheet; not a solid network).
 """
 
 from __future__ import annotations
