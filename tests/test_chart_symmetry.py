@@ -134,8 +134,8 @@ def test_a_curve_maps_only_onto_a_curve_of_the_mapped_face():
     maps = chart_symmetry.cell_maps(sk)
     key, image = next(iter(chart_symmetry.curve_images(sk, maps).items()))
     source, curve = sk.curves[image.source], sk.curves[key]
-    assert chart_symmetry._same_face(sk, source, curve, image.R, image.t)
+    source_box, box = chart_symmetry._face_box(sk, source.face), chart_symmetry._face_box(sk, curve.face)
+    assert chart_symmetry._same_face(source_box, box, image.R, image.t, sk.spec.cell_size)
     axis, q, pb, pc = curve.face
-    neighbour = type(curve)(curve.level, (axis, q, (pb + 1) % sk.m, pc), curve.index, curve.start, curve.end,
-                            curve.points)  # the same plane and points, filed under the next face
-    assert not chart_symmetry._same_face(sk, source, neighbour, image.R, image.t)
+    neighbour = chart_symmetry._face_box(sk, (axis, q, (pb + 1) % sk.m, pc))  # the same plane, the next face
+    assert not chart_symmetry._same_face(source_box, neighbour, image.R, image.t, sk.spec.cell_size)

@@ -29,6 +29,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..field.surfaces import TWO_PI, Surface
+from ..field.symmetry import agrees
 from .fit import HeightSpline, SplineCurve
 from .geometry import ChartSurface
 from .topology import CellSkeleton, Chart, element
@@ -55,7 +56,6 @@ def axis_symmetries(surface: Surface) -> tuple[tuple[np.ndarray, int], ...]:
     rng = np.random.default_rng(20261222)
     P = rng.uniform(0.0, TWO_PI, size=(_TEST_POINTS, 3))
     base = surface.value(P[:, 0], P[:, 1], P[:, 2])
-    scale = max(1.0, float(np.max(np.abs(base))))
     found = []
     for perm in itertools.permutations(range(3)):
         for signs in itertools.product((1, -1), repeat=3):
@@ -66,7 +66,7 @@ def axis_symmetries(surface: Surface) -> tuple[tuple[np.ndarray, int], ...]:
             Q = P @ R.T
             mapped = surface.value(Q[:, 0], Q[:, 1], Q[:, 2])
             for s in (1, -1):
-                if np.max(np.abs(mapped - s * base)) <= 1e-12 * scale:
+                if agrees(s * base, mapped):
                     R.flags.writeable = False  # cached: shared by every caller
                     found.append((R, s))
     return tuple(found)
@@ -104,19 +104,21 @@ class _Finder:
 
     def __init__(self, sk: CellSkeleton, maps: list) -> None:
         self.L, self.maps = sk.spec.cell_size, maps
+        self._rotations = np.stack([R for R, _ in maps])
         self._seen: dict[tuple, list[tuple]] = {}
 
-    def _key(self, level: int, count: int, centre: np.ndarray) -> tuple:
-        buckets = int(round(1.0 / _BUCKET))  # per L, wrapped: a centre at -1e-18 is at 0, not at L
-        return (level, count, *(np.round(centre / (_BUCKET * self.L)).astype(np.int64) % buckets))
+    def _cells(self, centres: np.ndarray) -> np.ndarray:
+        """Centres (..., 3) as look-up buckets, wrapped per L: a centre at -1e-18 is at 0, not at L."""
+        return np.round(centres / (_BUCKET * self.L)).astype(np.int64) % int(round(1.0 / _BUCKET))
 
     def candidates(self, level: int, points: np.ndarray) -> list[tuple]:
-        return self._seen.get(self._key(level, len(points), points.mean(axis=0)), [])
+        return self._seen.get((level, len(points), *self._cells(points.mean(axis=0))), [])
 
     def add(self, source, level: int, points: np.ndarray) -> None:
-        centre = points.mean(axis=0)
-        for R, level_map in self.maps:
-            self._seen.setdefault(self._key(level_map[level], len(points), R @ centre), []).append((source, R))
+        """File an element under where each map takes it (all maps' images in one product)."""
+        cells = self._cells(self._rotations @ points.mean(axis=0))
+        for (R, level_map), cell in zip(self.maps, cells):
+            self._seen.setdefault((level_map[level], len(points), *cell), []).append((source, R))
 
 
 def _whole_cells(mapped: np.ndarray, target: np.ndarray, L: float) -> np.ndarray:
@@ -141,6 +143,7 @@ def curve_images(sk: CellSkeleton, maps: list) -> dict[tuple, Image]:
     L = sk.spec.cell_size
     finder = _Finder(sk, maps)
     images: dict[tuple, Image] = {}
+    boxes = {curve.face: _face_box(sk, curve.face) for curve in sk.curves.values()}
     for key, curve in sk.curves.items():
         ends = curve.points[[0, -1]]
         if np.linalg.norm(ends[1] - ends[0]) <= _BUCKET * L:
@@ -150,7 +153,7 @@ def curve_images(sk: CellSkeleton, maps: list) -> dict[tuple, Image]:
             for reverse in (False, True):  # t takes the ends' centre onto the ends' centre
                 mapped = other[[-1, 0] if reverse else [0, -1]] @ R.T
                 t = _translation(mapped, ends, L)
-                if t is not None and _same_face(sk, sk.curves[source], curve, R, t):
+                if t is not None and _same_face(boxes[sk.curves[source].face], boxes[curve.face], R, t, L):
                     images[key] = Image(source, R, t, reverse)
                     break
             if key in images:
@@ -171,14 +174,14 @@ def _face_box(sk: CellSkeleton, face: tuple) -> np.ndarray:
     return box
 
 
-def _same_face(sk: CellSkeleton, source, curve, R: np.ndarray, t: np.ndarray) -> bool:
-    """Whether the source curve's face maps onto the curve's face (as rectangles, to _MATCH L):
+def _same_face(source_box: np.ndarray, box: np.ndarray, R: np.ndarray, t: np.ndarray, L: float) -> bool:
+    """Whether the source curve's face (its _face_box) maps onto the curve's face, to _MATCH L:
     two faces of one plane that share an edge may each hold an arc between the same two roots
     on it. A joined curve (join.py) is filed under one face of its run: a run filed under
     another face than its image's is fitted, not mapped."""
-    mapped = _face_box(sk, source.face) @ R.T + t
+    mapped = source_box @ R.T + t
     mapped = np.stack([mapped.min(axis=0), mapped.max(axis=0)])
-    return bool(np.max(np.abs(mapped - _face_box(sk, curve.face))) <= _MATCH * sk.spec.cell_size)
+    return bool(np.max(np.abs(mapped - box)) <= _MATCH * L)
 
 
 def mapped_curve(fitted: SplineCurve, image: Image, curve) -> SplineCurve:
@@ -214,13 +217,14 @@ def chart_images(sk: CellSkeleton, maps: list) -> dict[int, Image]:
     L = sk.spec.cell_size
     finder = _Finder(sk, maps)
     images: dict[int, Image] = {}
+    all_corners = [_corners(sk, chart) for chart in sk.charts]
     for index, chart in enumerate(sk.charts):
-        corners = _corners(sk, chart)
+        corners = all_corners[index]
         if len(corners) < 3:
             continue
         for source, R in finder.candidates(chart.level, corners):
             other = sk.charts[source]
-            t = _matched(_corners(sk, other) @ R.T, corners, L)
+            t = _matched(all_corners[source] @ R.T, corners, L)
             if (t is not None
                     and np.linalg.norm(R @ other.mesh_vertices.mean(axis=0) + t - chart.mesh_vertices.mean(axis=0)) <= 1e-3 * L
                     and float((R @ other.normal) @ chart.normal) > 0.5):
@@ -270,14 +274,14 @@ def mapped_pcurves(sk: CellSkeleton, curves: dict[tuple, SplineCurve], image: Im
     mine_knots = [curves[use.key].knots for use in sk.charts[index].loop]
     theirs_knots = [curves[use.key].knots for use in source.loop]
     out = []
-    for poles in mine:
+    for poles, own_knots in zip(mine, mine_knots):
         hit = None
         for k, other in enumerate(theirs):
             if len(other) != len(poles):
                 continue
             for reverse in (False, True):
                 gap = float(np.max(np.linalg.norm((other[::-1] if reverse else other) - poles, axis=1)))
-                if gap <= _MATCH * L and _same_knots(mine_knots[len(out)], theirs_knots[k], reverse):
+                if gap <= _MATCH * L and _same_knots(own_knots, theirs_knots[k], reverse):
                     hit = (k, reverse, gap)
                     break
             if hit:

@@ -42,8 +42,14 @@ def line_symmetries(surface: Surface) -> np.ndarray:
     B = np.where(sw == 1, X, Y)
     base = surface.value(X, Y, Z)
     mapped = surface.value(sx * A + ax * _QUARTER, sy * B + ay * _QUARTER, sz * Z + az * _QUARTER)
+    return _CANDIDATES[agrees(base, mapped)]
+
+
+def agrees(base: np.ndarray, mapped: np.ndarray) -> np.ndarray:
+    """Whether F at mapped points equals F at the test points (the last axis) to 1e-12 of
+    |F|'s scale there: the numerical test a map must pass to count as a symmetry."""
     scale = max(1.0, float(np.max(np.abs(base))))
-    return _CANDIDATES[np.max(np.abs(mapped - base), axis=1) <= 1e-12 * scale]
+    return np.max(np.abs(mapped - base), axis=-1) <= 1e-12 * scale
 
 
 @lru_cache(maxsize=16)
