@@ -14,10 +14,11 @@ import pytest
 from build123d import import_step
 
 from tpms_cad import build_brep, export_step, make_spec
-from tpms_cad.api import DEVIATION_SHARE, FIT_FRACTION_ERROR
+from tpms_cad.build import DEVIATION_SHARE, FIT_FRACTION_ERROR
 from tpms_cad.errors import ValidationError
 from tpms_cad.io.step import read_step_parameters
-from tpms_cad.analysis.verify import check_brep, volume
+from tpms_cad.analysis.verify import check_brep
+from tpms_cad.occtools import volume
 
 from helpers import built
 
@@ -97,10 +98,10 @@ def test_a_fit_that_misses_its_share_is_fitted_again(monkeypatch):
     """The refit gate on its own: with the surface share at 2 x the tolerance (the fits keep
     0.8 of it), the independent check finds faces beyond DEVIATION_SHARE, so the build cuts the
     shares and fits again until it is within."""
-    from tpms_cad import api
+    from tpms_cad import build
 
-    monkeypatch.setattr(api, "SURFACE_SHARE", 2.0)
-    monkeypatch.setattr(api, "BIAS_MARGIN", 0.0)  # no refit before the check: the check's own is tested
+    monkeypatch.setattr(build, "SURFACE_SHARE", 2.0)
+    monkeypatch.setattr(build, "BIAS_MARGIN", 0.0)  # no refit before the check: the check's own is tested
     spec, first = built("gyroid", 0.7)
     result = build_brep(spec)
     assert result.fit_attempts > 1 and result.fit_share < 0.6
@@ -115,7 +116,7 @@ def test_a_loose_tolerance_is_fitted_again_before_the_b_rep_is_made():
     fit is made again before any B-rep (a refit after the assembly and checks cost 0.5-0.8 s
     each), at the default tolerance's shares: the build then assembles and checks once, within
     the gate, with a refit left for the check."""
-    from tpms_cad.api import BIAS_MARGIN, CURVE_SHARE, MAX_FITS, SURFACE_SHARE, _first_fit
+    from tpms_cad.build import BIAS_MARGIN, CURVE_SHARE, MAX_FITS, SURFACE_SHARE, _first_fit
     from tpms_cad.brep.assemble import assemble_lattice
     from tpms_cad.brep.cells import build_skeleton
     from tpms_cad.brep.template import fit_template
@@ -171,7 +172,7 @@ def _plane_faces(shape):
     from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.GeomAbs import GeomAbs_Plane
 
-    from tpms_cad.analysis.verify import face_area
+    from tpms_cad.occtools import face_area
     from tpms_cad.occtools import faces
     return [face_area(f, 1e-9) for f in faces(shape) if BRepAdaptor_Surface(f).GetType() == GeomAbs_Plane]
 
@@ -223,7 +224,7 @@ def test_step_uncertainty_covers_every_edge(tmp_path):
 
 
 def test_same_inputs_give_byte_identical_step(tmp_path, monkeypatch):
-    """Also with the chart fits on one process and on two (pool.py): the split must not matter."""
+    """Also with the chart fits on one process and on two (parallel.py): the split must not matter."""
     spec = make_spec("gyroid", porosity=0.8)
     paths = []
     for k, workers in enumerate(("1", "2")):
@@ -264,7 +265,7 @@ def test_the_iwp_cell_is_the_same_from_a_command_and_in_process(tmp_path):
 
 
 def test_chart_fits_fork_only_when_it_pays(monkeypatch):
-    from tpms_cad.brep.pool import MIN_ITEMS_PER_WORKER, worker_count
+    from tpms_cad.parallel import MIN_ITEMS_PER_WORKER, worker_count
 
     monkeypatch.setenv("TPMS_CAD_WORKERS", "4")
     assert worker_count(4 * MIN_ITEMS_PER_WORKER) == 4
@@ -285,7 +286,7 @@ def test_one_blas_thread_covers_the_blas_that_scipy_linalg_loads():
 
     code = """
 import sys
-from tpms_cad.brep.pool import one_blas_thread
+from tpms_cad.parallel import one_blas_thread
 assert "scipy.linalg" not in sys.modules
 with one_blas_thread():
     import scipy.linalg
@@ -308,11 +309,11 @@ def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch)
     import pickle
     import signal
 
-    from tpms_cad.brep.pool import Beside
+    from tpms_cad.parallel import Beside
 
     import threading
 
-    import tpms_cad.brep.pool as pool
+    import tpms_cad.parallel as pool
 
     here = os.getpid()
     monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
@@ -356,7 +357,7 @@ def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch)
         stop.set()
         other.join()
     # the skeleton of a spec whose generated function does not pickle goes without its spec
-    from tpms_cad.api import _detached
+    from tpms_cad.build import _detached
     from tpms_cad.brep.cells import build_skeleton
 
     spec = make_spec(equation="cos(X) + cos(Y) + cos(Z)", porosity=0.7)
@@ -365,7 +366,7 @@ def test_work_beside_runs_in_a_child_and_falls_back_to_this_process(monkeypatch)
 
 def test_the_first_fit_needs_no_occ():
     """A command builds the skeleton and fits it in a forked child while it imports OCP
-    (api._build_brep): that pays only while nothing the fit imports pulls OCP in. A fresh
+    (build._build_brep): that pays only while nothing the fit imports pulls OCP in. A fresh
     process, fits on one core."""
     import subprocess
     import sys
@@ -375,7 +376,7 @@ def test_the_first_fit_needs_no_occ():
     code = """
 import sys
 from tpms_cad import make_spec
-from tpms_cad.api import _first_fit
+from tpms_cad.build import _first_fit
 from tpms_cad.progress import Progress
 sk, fit, seconds = _first_fit(make_spec("primitive", porosity=0.7), None, Progress.quiet())
 assert len(fit.surfaces) == len(sk.charts) > 0 and set(seconds) == {"skeleton", "fit"}
@@ -395,7 +396,7 @@ def test_a_child_that_forks_workers_takes_them_with_it(monkeypatch, tmp_path):
     import sys
     import time
 
-    import tpms_cad.brep.pool as pool
+    import tpms_cad.parallel as pool
 
     monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
     monkeypatch.setattr(pool.threading, "active_count", lambda: 1)  # pytest-xdist runs threads here
@@ -751,7 +752,7 @@ def test_forked_workers_of_a_process_that_checked_a_cell_can_check_cells(tmp_pat
 
     from helpers import user_environment
 
-    from tpms_cad.brep.pool import usable_cores
+    from tpms_cad.parallel import usable_cores
 
     if usable_cores() < 2:
         pytest.skip("one core: OCCT never starts its thread pool")

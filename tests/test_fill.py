@@ -164,7 +164,7 @@ def _box(lo, hi):
 
 
 def test_hollowing_adds_each_pore_as_a_void_and_cuts_when_a_pore_holds_an_island(monkeypatch):
-    """fill._hollowed on boxes: pores lying in the skin's inset become voids of the body (no
+    """booleans._hollowed on boxes: pores lying in the skin's inset become voids of the body (no
     boolean: OCCT's cut is not called; one valid solid, a shell per pore). A pore that holds an
     island of material (two shells), or an inset nearer the body than half the skin, goes to
     OCCT's cut, which leaves the island as a second solid."""
@@ -172,28 +172,28 @@ def test_hollowing_adds_each_pore_as_a_void_and_cuts_when_a_pore_holds_an_island
     from OCP.BRep import BRep_Builder
     from OCP.TopoDS import TopoDS_Compound
 
-    from tpms_cad.implant import fill
+    from tpms_cad.implant import booleans
     from tpms_cad.occtools import shells, solids
     from tpms_cad.progress import Progress
 
     calls = []
-    boolean = fill.cut
-    monkeypatch.setattr(fill, "cut", lambda *a: calls.append(a[2]) or boolean(*a))
+    boolean = booleans.cut
+    monkeypatch.setattr(booleans, "cut", lambda *a: calls.append(a[2]) or boolean(*a))
     body = bodies.box(10, 10, 10)
     region = body.inset(1.0)
     pores, builder = TopoDS_Compound(), BRep_Builder()
     builder.MakeCompound(pores)
     for lo, hi in (((2, 2, 2), (3, 3, 3)), ((5, 5, 5), (7, 7, 7))):
         builder.Add(pores, _box(lo, hi))
-    voided = fill._hollowed(body, 991.0, pores, region, 1.0, 1e-5, Progress.quiet())
+    voided = booleans._hollowed(body, 991.0, pores, region, 1.0, 1e-5, Progress.quiet())
     assert calls == []
     assert type(voided).__name__ == "TopoDS_Solid" and len(shells(voided)) == 3
     assert occ_valid(voided) and occ_free_edges(voided) == 0
     assert occ_volume(voided) == pytest.approx(1000 - 1 - 8, rel=1e-12)
-    near = fill._hollowed(body, 991.0, pores, body.inset(0.4), 1.0, 1e-5, Progress.quiet())  # inset 0.4 < t / 2 away
+    near = booleans._hollowed(body, 991.0, pores, body.inset(0.4), 1.0, 1e-5, Progress.quiet())  # inset 0.4 < t / 2 away
     assert len(calls) == 1 and occ_volume(near) == pytest.approx(991, rel=1e-12)
     island = BRepAlgoAPI_Cut(_box((2, 2, 2), (8, 8, 8)), _box((4, 4, 4), (6, 6, 6))).Shape()
-    cut = fill._hollowed(body, 1000.0 - occ_volume(island), island, region, 1.0, 1e-5, Progress.quiet())
+    cut = booleans._hollowed(body, 1000.0 - occ_volume(island), island, region, 1.0, 1e-5, Progress.quiet())
     assert len(calls) == 2
     assert sorted(round(occ_volume(p), 9) for p in solids(cut)) == [8.0, 1000 - 216]
 
@@ -202,24 +202,24 @@ def test_a_real_skin_fill_is_hollowed_without_a_boolean(monkeypatch):
     """The pores of a gyroid lattice in the D 4 mm cylinder's 0.4 mm skin become voids without
     OCCT's cut (its volume integral differs from body - pores by ~3e-9, not the 1e-9 a first
     version demanded, which sent every real fill to the cut), and the solid is OCCT's cut's."""
-    from tpms_cad.analysis.verify import volume
+    from tpms_cad.occtools import volume
     from tpms_cad.api import build_brep
-    from tpms_cad.implant import fill
+    from tpms_cad.implant import booleans
     from tpms_cad.occtools import shells
     from tpms_cad.progress import Progress
 
     body = bodies.cylinder(4, 3)
     plan = plan_fill(body, "gyroid", porosity=0.7, cell_size=2, skin=0.4)
     placed = bodies.moved(build_brep(plan.spec).occ, plan.corner)
-    pores, pores_volume, *_ = fill._lattice_part(placed, plan.region, volume(plan.region), 1e-4, body, 0.4,
+    pores, pores_volume, *_ = booleans._lattice_part(placed, plan.region, volume(plan.region), 1e-4, body, 0.4,
                                                  plan.spec, plan.corner, Progress.quiet())
-    by_cut = fill.cut(body.shape, pores, "the test's cut", 1e-4)
+    by_cut = booleans.cut(body.shape, pores, "the test's cut", 1e-4)
 
     def no_boolean(*args):
         raise AssertionError("the hollowing ran OCCT's cut")
 
-    monkeypatch.setattr(fill, "cut", no_boolean)
-    voided = fill._hollowed(body, volume(body.shape) - pores_volume, pores, plan.region, 0.4, 1e-4,
+    monkeypatch.setattr(booleans, "cut", no_boolean)
+    voided = booleans._hollowed(body, volume(body.shape) - pores_volume, pores, plan.region, 0.4, 1e-4,
                              Progress.quiet())
     assert len(shells(voided)) == 1 + len(shells(pores))
     assert occ_valid(voided) and occ_free_edges(voided) == 0
@@ -230,7 +230,7 @@ def test_a_skinned_fill_covers_only_the_skins_inside():
     """With a skin t the lattice covers the body's box less t / 2 on every side (it only meets the
     skin's inside): a 12.2 mm box with a 0.4 mm skin takes 4 cells of 3 mm, not 5; without a
     skin it is covered with CUT_MARGIN to spare (5)."""
-    from tpms_cad.implant.fill import CUT_MARGIN
+    from tpms_cad.implant.plan import CUT_MARGIN
 
     for skin, cells in ((0.4, 4), (0.0, 5)):
         plan = plan_fill(bodies.box(12.2, 12.2, 5), "gyroid", porosity=0.7, cell_size=3, skin=skin)
@@ -703,10 +703,10 @@ def test_the_covering_lattice_is_the_lattice_with_its_cell_measured():
 def test_a_fill_refuses_a_lattice_whose_cell_fails_its_checks(monkeypatch):
     """The cell's failures stop the fill before any boolean (the checks are stubbed to fail)."""
     import tpms_cad.analysis.verify as verify
-    import tpms_cad.implant.fill as fill
+    import tpms_cad.implant.booleans as booleans
 
     plan = plan_fill(bodies.cylinder(4, 3), "gyroid", porosity=0.7, cell_size=2)
     monkeypatch.setattr(verify, "judge", lambda *a, **k: ["a stubbed failure"])
-    monkeypatch.setattr(fill, "common", lambda *a, **k: pytest.fail("a boolean ran"))
+    monkeypatch.setattr(booleans, "common", lambda *a, **k: pytest.fail("a boolean ran"))
     with pytest.raises(ValidationError, match=r"cell failed its checks \(a stubbed failure\)"):
         build_fill(plan)

@@ -111,7 +111,7 @@ def test_a_body_without_slack_may_take_another_cell_to_clear_the_planes():
     plane, and no shift within the slack clears that; so candidates also shift over a whole cell
     there, and the plan takes one with 5 cells that is clear. Every candidate's cells cover the
     body from its corner, and the ranking puts clear before near, then the fewest cells."""
-    from tpms_cad.implant.fill import CUT_MARGIN, covering_margin, lattice_box
+    from tpms_cad.implant.plan import CUT_MARGIN, covering_margin, lattice_box
 
     box = bodies.box(11.87, 11.87, 5)
     plan = plan_fill(box, "diamond", porosity=0.6, cell_size=3)

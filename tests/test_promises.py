@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from tpms_cad import api, make_spec
+from tpms_cad import api, build, make_spec
 
 from helpers import EXE, built, occ_read_step, occ_volume, run_cli, run_process
 
@@ -22,7 +22,7 @@ from helpers import EXE, built, occ_read_step, occ_volume, run_cli, run_process
 def test_a_failed_check_writes_nothing_and_force_writes_it_flagged(command, cells, tmp_path, monkeypatch):
     """With the surface share at 1e4 x the tolerance, even the third fit stays far outside it:
     a real failure of the real check (deviation 0.016 mm on a P cell)."""
-    monkeypatch.setattr(api, "SURFACE_SHARE", 1e4)
+    monkeypatch.setattr(build, "SURFACE_SHARE", 1e4)
     out, rep = tmp_path / "x.step", tmp_path / "x.json"
     args = [command, "--type", "P", "--porosity", "0.7", *cells, "-o", out, "--report", rep]
     r = run_cli(*args)
@@ -61,8 +61,8 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     api.write_outputs(api.build_brep(spec), step=tmp_path / "after.step")
     assert (tmp_path / "beside.step").read_bytes() == (tmp_path / "after.step").read_bytes()
 
-    share = api.SURFACE_SHARE
-    monkeypatch.setattr(api, "SURFACE_SHARE", 1e4)  # the check fails, on every fit
+    share = build.SURFACE_SHARE
+    monkeypatch.setattr(build, "SURFACE_SHARE", 1e4)  # the check fails, on every fit
     failed = api.build_brep(spec, prepare_step=True)
     assert failed.failures() and failed.prepared_step is not None
     with pytest.raises(api.ValidationError, match="nothing written"):
@@ -72,7 +72,7 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     api.write_outputs(forced, step=tmp_path / "forced.step", force=True)
     assert "FLAGGED=" in (tmp_path / "forced.step").read_text() and multiprocessing.active_children() == []
     # an output that does not fit, or a result dropped unwritten: the child is stopped
-    monkeypatch.setattr(api, "SURFACE_SHARE", share)
+    monkeypatch.setattr(build, "SURFACE_SHARE", share)
     with pytest.raises(api.InputError):
         api.write_outputs(api.build_brep(spec, prepare_step=True), stl=tmp_path / "x.stl")
     assert multiprocessing.active_children() == []
@@ -200,8 +200,8 @@ def test_an_equation_builds_the_same_brep_as_its_builtin(tmp_path):
     assert r.returncode == 0, r.stderr
     rep = json.loads(r.stdout)
     _, builtin = built("primitive", 0.7)
-    assert rep["valid"] and rep["free_edges"] == 0 and rep["deviation_max_mm"] <= api.DEVIATION_SHARE * 1e-3
-    assert occ_volume(occ_read_step(tmp_path / "e.step")) == pytest.approx(builtin.check.volume, abs=2 * api.FIT_FRACTION_ERROR)
+    assert rep["valid"] and rep["free_edges"] == 0 and rep["deviation_max_mm"] <= build.DEVIATION_SHARE * 1e-3
+    assert occ_volume(occ_read_step(tmp_path / "e.step")) == pytest.approx(builtin.check.volume, abs=2 * build.FIT_FRACTION_ERROR)
 
 
 # the lidinoid at 0.8 does not build as a B-rep (a chart turns 94 deg inside one of its boxes,

@@ -10,7 +10,7 @@ from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox
 from OCP.gp import gp_Pnt
 
 from tpms_cad.api import build_brep
-from tpms_cad.implant import bodies, fill
+from tpms_cad.implant import bodies, booleans, fill
 from tpms_cad.implant.cut import common, cut
 from tpms_cad.implant.edge_ends import pin_edge_ends
 from tpms_cad.implant.split_cut import _by_neighbours, face_sides, split_boolean
@@ -45,8 +45,8 @@ def test_split_cut_gives_occt_booleans_solid(small_cylinder_lattice, skin):
     body, plan, placed = small_cylinder_lattice
     spec, fuzzy = plan.spec, fill.FUZZY_SHARE * plan.spec.tolerance
     region = fill.cut_region(body, skin)
-    split = split_boolean(placed, region, fill._region_distance(body, skin),
-                          fill._material_distance(spec, plan.corner), pores=bool(skin), fuzzy=fuzzy,
+    split = split_boolean(placed, region, booleans._region_distance(body, skin),
+                          booleans._material_distance(spec, plan.corner), pores=bool(skin), fuzzy=fuzzy,
                           tolerance=spec.tolerance)
     assert not isinstance(split, str), split
     part, volumes = split
@@ -147,7 +147,7 @@ def test_an_unclear_split_falls_back_to_occt(small_cylinder_lattice, monkeypatch
     cut_part = fill._lattice_part(placed, body.shape, occ_volume(body.shape), 1e-4, body, 0.0, plan.spec,
                                   plan.corner, Progress.quiet())
     assert cut_part.route == "occt" and cut_part.unclear == "the test's reason" and cut_part.volumes is None
-    assert cut_part.share == pytest.approx(plan.spec.volume_fraction, abs=fill.FILL_FRACTION_ERROR)
+    assert cut_part.share == pytest.approx(plan.spec.volume_fraction, abs=booleans.FILL_FRACTION_ERROR)
 
 
 def test_a_body_without_an_exact_distance_is_cut_by_occt(small_cylinder_lattice):

@@ -98,7 +98,7 @@ def test_deviation_measured_beside_is_the_one_measured_here():
 import json
 from tpms_cad.analysis.verify import check_brep
 from tpms_cad.api import build_brep
-from tpms_cad.brep.pool import several_workers
+from tpms_cad.parallel import several_workers
 from tpms_cad.occtools import may_have_occt_threads
 from tpms_cad.spec import make_spec
 assert several_workers(), "one core: nothing is forked"
@@ -115,7 +115,7 @@ print(json.dumps([threads, result.check.deviation_max, result.check.deviation_po
 
     from helpers import user_environment
 
-    from tpms_cad.brep.pool import usable_cores
+    from tpms_cad.parallel import usable_cores
 
     if usable_cores() < 2:
         pytest.skip("one core: the deviation is measured in this process")

@@ -1,6 +1,7 @@
 """Reading OCC shapes as Python data: faces and solids in explorer order, the faces of each
-edge, a meshed face's triangulation as arrays, the largest tolerance; and running a boolean on lists of shapes. The check (analysis.verify), the renders (io.preview) and the STEP
-writer (io.step) all need them."""
+edge, a meshed face's triangulation as arrays, the largest tolerance, volumes and areas; and
+running a boolean on lists of shapes. The builders (brep, implant), the checks (analysis),
+the renders (io.preview) and the STEP writer (io.step) all need them."""
 
 from __future__ import annotations
 
@@ -9,7 +10,9 @@ from typing import Iterator
 
 import numpy as np
 from OCP.BRep import BRep_Tool
+from OCP.BRepGProp import BRepGProp
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
+from OCP.GProp import GProp_GProps
 from OCP.ShapeAnalysis import ShapeAnalysis_ShapeTolerance
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID
 from OCP.TopExp import TopExp, TopExp_Explorer
@@ -17,7 +20,7 @@ from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 from OCP.collections import IndexedDataMap_TopoDS_Shape_List_TopoDS_Shape_TopTools_ShapeMapHasher as EdgeFaceMap
 
-from .brep.pool import several_workers
+from .parallel import several_workers
 
 
 def faces(shape: TopoDS_Shape) -> Iterator[TopoDS_Face]:
@@ -164,3 +167,34 @@ def max_tolerance(shape, kind) -> float:
     loop (ShapeAnalysis_ShapeTolerance, mode 1 = max), 30-50x faster than one from Python
     (2.1 s on a 6x6x3 gyroid lattice); 0 for a shape without them."""
     return float(ShapeAnalysis_ShapeTolerance().Tolerance(shape, 1, kind))
+
+
+def volume(shape, eps: float | None = None) -> float:
+    """Volume; eps asks for adaptive integration to that relative error (slow on lattices).
+
+    The default Gauss rule gives identical numbers for identical geometry, which is what a
+    re-read comparison needs, and is well within the volume-fraction gate on the lean fits
+    (docs/brep.md: its error against adaptive integration, and what that costs)."""
+    props = GProp_GProps()
+    if eps is None:
+        BRepGProp.VolumeProperties_s(shape, props)
+    else:
+        BRepGProp.VolumeProperties_s(shape, props, eps, True)
+    return props.Mass()
+
+
+def face_area(face, eps: float = 1e-3) -> float:
+    """Area to a relative error of about eps (adaptive integration).
+
+    The sliver check and the report need a few digits, and adaptive integration to 1e-3 gets
+    them faster than OCCT's fixed Gauss rule (docs/brep.md)."""
+    props = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(face, props, eps, True)
+    return props.Mass()
+
+
+def triangulated_area(face) -> float:
+    """The area of a meshed face's triangulation: a cheap screen before face_area."""
+    props = GProp_GProps()
+    BRepGProp.SurfaceProperties_s(face, props, False, True)  # SkipShared off, UseTriangulation
+    return props.Mass()

@@ -84,6 +84,7 @@ class LatticeSpec:
         """The design parameters, as recorded in reports and file headers."""
         d = asdict(self)
         d["surface"] = self.surface.name
+        d["network"] = str(self.network)  # a plain string: reports print and compare as text
         d["equation"] = self.surface.expression
         d["porosity"] = self.porosity
         d["cells"] = list(self.cells)

@@ -171,7 +171,7 @@ def calculix(deck: str | os.PathLike, youngs: float, strain: float) -> CalculixR
     ccx = ccx_path()
     deck = Path(deck)
     _, nodes = node_table(deck.read_text())
-    from ..brep.pool import usable_cores
+    from ..parallel import usable_cores
 
     env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS") or str(usable_cores())}
     t0 = time.perf_counter()

@@ -13,15 +13,13 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from OCP.BRepAdaptor import BRepAdaptor_Surface
 from OCP.BRepCheck import BRepCheck_Analyzer
-from OCP.BRepGProp import BRepGProp
 from OCP.GeomAbs import GeomAbs_Plane
-from OCP.GProp import GProp_GProps
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp_Explorer
 
 from ..field.surfaces import Surface
-from ..occtools import (edge_face_map, faces, has_triangulation, max_tolerance, mesh_faces, triangles,
-                        triangulation, uv_nodes)
+from ..occtools import (edge_face_map, face_area, faces, has_triangulation, max_tolerance, mesh_faces,
+                        triangles, triangulated_area, triangulation, uv_nodes, volume)
 from ..spec import Planes
 
 
@@ -70,33 +68,6 @@ def free_edge_count(shape) -> int:
     return free
 
 
-def volume(shape, eps: float | None = None) -> float:
-    """Volume; eps asks for adaptive integration to that relative error (slow on lattices).
-
-    The default Gauss rule gives identical numbers for identical geometry, which is what a
-    re-read comparison needs. Since the lean fits (few knots, so few Gauss points) it is 2e-5
-    relative below eps = 1e-11 on the diamond cell and 1.5e-5 on the I-WP (6e-6 and 5e-6 in
-    volume fraction, against the 1e-3 allowed); adaptive integration to 1e-8 costs 12x
-    (diamond) and 4x (I-WP) the time."""
-    props = GProp_GProps()
-    if eps is None:
-        BRepGProp.VolumeProperties_s(shape, props)
-    else:
-        BRepGProp.VolumeProperties_s(shape, props, eps, True)
-    return props.Mass()
-
-
-def face_area(face, eps: float = 1e-3) -> float:
-    """Area to a relative error of about eps (adaptive integration).
-
-    The sliver check and the report need a few digits: at 1e-3 the faces of our cells land
-    within 1e-4 of the area at 1e-9, five times faster than OCCT's fixed Gauss rule on the
-    I-WP cell (0.12 s against 0.63 s for its 156 faces)."""
-    props = GProp_GProps()
-    BRepGProp.SurfaceProperties_s(face, props, eps, True)
-    return props.Mass()
-
-
 # faces whose triangulated area is below this many times the least exact one found are
 # integrated (triangulated areas were within -11 % / +2 % of the exact ones on a D 10 cylinder fill)
 AREA_SCREEN = 4.0
@@ -115,9 +86,7 @@ def smallest_face_area(shape) -> float:
     exact = {k: face_area(fs[k]) for k in np.flatnonzero(~meshed)}
     rough = np.full(len(fs), np.inf)
     for k in np.flatnonzero(meshed):
-        props = GProp_GProps()
-        BRepGProp.SurfaceProperties_s(fs[k], props, False, True)  # SkipShared off, UseTriangulation
-        rough[k] = props.Mass()
+        rough[k] = triangulated_area(fs[k])
     reference = min(min(exact.values(), default=np.inf), rough.min())
     while True:
         new = [k for k in np.flatnonzero(rough <= AREA_SCREEN * reference) if k not in exact]
@@ -232,7 +201,7 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
     measures_deviation = surface is not None and bool(levels)
     pending = None
     if beside and measures_deviation:
-        from ..brep.pool import Beside
+        from ..parallel import Beside
 
         pending = Beside(lambda: deviation(measured, surface, cell_size, levels, caps))
     try:

@@ -33,12 +33,12 @@ from OCP.TopoDS import (
 )
 from skimage.measure import points_in_poly
 
-from ..analysis.verify import volume
+from ..occtools import volume
 from ..errors import ValidationError
 from ..progress import Progress
 from .fit import SplineCurve
 from .occ_splines import occ_curve, occ_pcurve, occ_surface
-from .pool import ordered_map
+from ..parallel import ordered_map
 from .runs import Run, edge_valence, find_runs, fit_run, shape_key
 from .template import TemplateFit
 from .topology import CellSkeleton, Offset, Use, VertexRef, element, loop_points, loops_of, other_axes, root_point

@@ -16,7 +16,7 @@ from ..progress import Progress
 from .chart_symmetry import cell_maps, chart_images, curve_images, mapped_curve, mapped_pcurves, mapped_surface
 from .fit import SplineCurve
 from .geometry import ChartSurface, fit_chart, fit_level_curve
-from .pool import ordered_map
+from ..parallel import ordered_map
 from .topology import CellSkeleton
 
 
@@ -43,7 +43,7 @@ class TemplateFit:
 def fit_template(sk: CellSkeleton, curve_target: float, surface_target: float,
                  progress: Progress | None = None) -> TemplateFit:
     """Curves, chart surfaces and the pcurves of the curves on the charts (the curves, then the
-    charts, on every core: see pool.py). A curve or chart that is a symmetric image of an earlier
+    charts, on every core: see parallel.py). A curve or chart that is a symmetric image of an earlier
     one takes that one's fit, mapped (chart_symmetry.py): a chart's pcurves too, where every
     curve of its loop is the image of one of the source's; otherwise its pcurves are fitted."""
     progress = progress or Progress.quiet()

@@ -213,7 +213,7 @@ def as_brep(body: Body) -> Body:
         raise InputError(f"{body.name} has {triangles} triangles, more than the {MAX_MESH_TRIANGLES_FOR_BREP} a "
                          "STEP fill takes (each becomes a planar face the booleans cut): use STL output "
                          "(-o part.stl), which fills the mesh directly", param="body")
-    from ..analysis.verify import volume
+    from ..occtools import volume
 
     shape = from_shape(mesh_to_shape(body.mesh), body.name).shape
     enclosed = volume(shape)

@@ -23,6 +23,7 @@ from skimage.measure import marching_cubes
 from ..errors import InputError
 from ..field.numerics import project_onto_levels
 from ..progress import Progress
+from ..results import Report, printable_failures
 from .bodies import Body, missed_lattice
 
 MAX_SAMPLES = 150_000_000  # grid points; ~10 GB of work arrays
@@ -49,23 +50,21 @@ class FillMesh:
         return sum(1 for part in self.mesh.split(only_watertight=False) if part.volume > 0)
 
     def failures(self) -> list[str]:
-        from ..api import printable_failures
-
         out = printable_failures(self.mesh)
         if self.bodies != 1:
             out.append(f"{self.bodies} bodies, not one")
         return out
 
-    def report(self) -> dict:
+    def report(self) -> Report:
         m, s = self.mesh, self.spec
-        return {"body": self.body.name, "body_volume_mm3": self.body_volume, "volume_mm3": float(m.volume),
+        return Report({"body": self.body.name, "body_volume_mm3": self.body_volume, "volume_mm3": float(m.volume),
                 "porosity_in_body": 1.0 - float(m.volume) / self.body_volume,
                 "parameters": {**s.describe(), "body": self.body.name, "skin": self.skin,
                                "lattice_corner": list(self.corner), "resolution": self.resolution},
                 "triangles": len(m.faces), "watertight": bool(m.is_watertight),
                 "winding_consistent": bool(m.is_winding_consistent), "bodies": self.bodies,
                 "dropped_pieces": len(self.dropped_pieces), "dropped_piece_volume_mm3": sum(self.dropped_pieces),
-                "seconds": dict(self.seconds), "failures": self.failures()}
+                "seconds": dict(self.seconds), "failures": self.failures()})
 
 
 def network_distance(spec, points: np.ndarray) -> np.ndarray:
@@ -247,6 +246,6 @@ def _main_body(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, list[float]]:
 
 
 def _volume(body: Body) -> float:
-    from ..analysis.verify import volume
+    from ..occtools import volume
 
     return volume(body.shape)

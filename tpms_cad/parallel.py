@@ -1,5 +1,5 @@
-"""Fits on every core: a forked process pool over independent work items (the curves, then
-the charts of a cell).
+"""Process parallelism for the whole package: a forked process pool over independent work
+items (a cell's curves and charts, a study's cases), and one task run beside this process.
 
 A cell's chart fits (least squares, Newton heights, pcurves) are independent numpy work of a
 few milliseconds each, dominated by Python overhead, so threads do not help and processes do.
@@ -10,7 +10,7 @@ the items were split, so the geometry is the same with 1 or N workers.
 `Beside` runs one task in a forked child while this process does something else: the
 skeleton and its first fit, which need no OCC, beside a command's import of OCP (a second
 of dynamic linking; the child forks fit workers of its own), the STEP text beside the
-checks (api._build_brep) and the deviation's meshing and sampling beside the other checks
+checks (build._build_brep) and the deviation's meshing and sampling beside the other checks
 (verify.check_brep).
 
 TPMS_CAD_WORKERS=1 turns all of these off (study workers set it: their cases already fill the cores).
@@ -180,7 +180,7 @@ class Beside(Generic[R]):
         try:
             answer = ("value", self._task())
         except BaseException as exc:  # handed to the parent, with where it was raised
-            exc.add_note("raised in the forked child (tpms_cad.brep.pool.Beside):\n" + traceback.format_exc())
+            exc.add_note("raised in the forked child (tpms_cad.parallel.Beside):\n" + traceback.format_exc())
             answer = ("error", exc)
         gc.disable()  # pickling the answer allocates; a collection then walks the whole heap
         try:
