@@ -785,7 +785,7 @@ def test_fit_pool_workers_ignore_the_clis_sigterm_handler():
     code = """
 import os, signal
 import numpy as np
-from tpms_cad.brep import pool
+import tpms_cad.parallel as pool
 def raise_on_term(signum, frame):
     raise KeyboardInterrupt
 signal.signal(signal.SIGTERM, raise_on_term)

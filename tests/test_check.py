@@ -177,7 +177,7 @@ def test_a_sliver_face_is_reported(tmp_path):
 def _check_shape(shape, spec):
     from tpms_cad.analysis.verify import check_brep, judge
 
-    c = check_brep(shape, spec.surface, spec.cell_size, [-spec.level, spec.level], caps=spec.cap_planes)
+    c = check_brep(shape, spec.boundaries, caps=spec.cap_planes)
     return c, judge(c, spec.tolerance, spec.box_volume, spec.volume_fraction)
 
 

@@ -47,7 +47,7 @@ def test_the_step_made_beside_the_checks_is_the_file_written(tmp_path, monkeypat
     import multiprocessing
 
     from tpms_cad import occtools
-    from tpms_cad.brep import pool
+    import tpms_cad.parallel as pool
 
     monkeypatch.setenv("TPMS_CAD_WORKERS", "2")
     monkeypatch.setattr(pool.threading, "active_count", lambda: 1)  # pytest-xdist runs threads here
@@ -172,7 +172,7 @@ def test_stl_vertices_lie_on_the_level_surfaces():
     spec = make_spec("gyroid", porosity=0.7)
     v = capped_mesh(spec, 24).mesh.vertices
     inner = v[np.all((v > 1e-9) & (v < 1 - 1e-9), axis=1)]
-    d = level_set_distance(spec.surface, spec.cell_size, [-spec.level, spec.level], inner)
+    d = level_set_distance(spec.boundaries, inner)
     assert len(inner) > 1000 and d.max() < 1e-9
 
 

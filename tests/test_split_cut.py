@@ -143,7 +143,7 @@ def test_an_unclear_split_falls_back_to_occt(small_cylinder_lattice, monkeypatch
     from tpms_cad.progress import Progress
 
     body, plan, placed = small_cylinder_lattice
-    monkeypatch.setattr(fill, "split_boolean", lambda *args, **kwargs: "the test's reason")
+    monkeypatch.setattr(booleans, "split_boolean", lambda *args, **kwargs: "the test's reason")
     cut_part = fill._lattice_part(placed, body.shape, occ_volume(body.shape), 1e-4, body, 0.0, plan.spec,
                                   plan.corner, Progress.quiet())
     assert cut_part.route == "occt" and cut_part.unclear == "the test's reason" and cut_part.volumes is None

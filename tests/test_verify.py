@@ -6,16 +6,30 @@ import pytest
 
 from tpms_cad.field.surfaces import get_surface
 from tpms_cad.analysis.verify import level_set_distance
+from tpms_cad.field.protocol import Boundary, SurfaceField
 
 
 class Sphere:
-    """F = |p|^2 (duck-typed Surface): the level set F = r^2 is the sphere of radius r."""
+    """F = |p|^2 (a Field of field/protocol.py, length 1 mm): F = r^2 is the sphere of radius r."""
 
-    def field(self, p, cell_size):
+    length = 1.0
+    period = (None, None, None)
+
+    def value(self, p):
         return np.einsum("ij,ij->i", p, p)
 
-    def field_gradient(self, p, cell_size):
+    def gradient(self, p):
         return 2 * p
+
+    def value_and_gradient(self, p):
+        return self.value(p), self.gradient(p)
+
+    def hessian(self, p):
+        return np.broadcast_to(2 * np.eye(3), (len(p), 3, 3))
+
+
+def _sphere(r2: float) -> list[Boundary]:
+    return [Boundary(Sphere(), r2, 1.0)]
 
 
 def test_planes_of_cos_x_at_their_known_distance():
@@ -29,13 +43,14 @@ def test_planes_of_cos_x_at_their_known_distance():
     want = np.min(np.abs(pts[:, :1] - planes[None, :]), axis=1)
     # the nearest level by value is not always the nearest in space: keep points within 0.05 L
     near = want < 0.05 * L
-    got = level_set_distance(get_surface(equation="cos(X)"), L, [-c, c], pts[near])
+    field = SurfaceField(get_surface(equation="cos(X)"), L)
+    got = level_set_distance([Boundary(field, -c, -1.0), Boundary(field, c, 1.0)], pts[near])
     assert near.sum() > 50 and np.allclose(got, want[near], rtol=0, atol=1e-12 * L)
 
 
 def test_sphere_from_near_and_far():
     pts = np.array([[1.2, 0, 0], [0, 0.5, 0], [3, 4, 0], [0, 0, 100.0], [60, -80, 0]])
-    got = level_set_distance(Sphere(), 1.0, [1.0], pts)
+    got = level_set_distance(_sphere(1.0), pts)
     assert got == pytest.approx(np.abs(np.linalg.norm(pts, axis=1) - 1), abs=1e-9)
     # 8 Newton steps (the fixed count this replaced) stop 0.01 short from 99 off
     assert got[3] == pytest.approx(99.0, abs=1e-9)
@@ -44,7 +59,7 @@ def test_sphere_from_near_and_far():
 def test_an_unconverged_point_is_not_reported_nearer():
     """Cut to 3 steps, the point 99 off has moved only 87.5 (100 -> 50 -> 25 -> 12.5): the last
     step is added, so the distance is not under-reported (99.96 >= 99)."""
-    got = level_set_distance(Sphere(), 1.0, [1.0], np.array([[0, 0, 100.0]]), iterations=3)[0]
+    got = level_set_distance(_sphere(1.0), np.array([[0, 0, 100.0]]), iterations=3)[0]
     assert 99.0 <= got < 101.0
 
 
@@ -72,7 +87,7 @@ def test_faces_mesh_the_same_on_one_thread_or_several(monkeypatch):
     from OCP.BRepBuilderAPI import BRepBuilderAPI_Copy
 
     from tpms_cad.api import build_brep
-    from tpms_cad.brep import pool
+    import tpms_cad.parallel as pool
     from tpms_cad.occtools import faces, mesh_faces, triangles, triangulation
     from tpms_cad.spec import make_spec
 
@@ -105,7 +120,7 @@ assert several_workers(), "one core: nothing is forked"
 spec = make_spec("primitive", porosity=0.7)
 result = build_brep(spec)
 threads = may_have_occt_threads()
-here = check_brep(result.occ, spec.surface, spec.cell_size, spec.network.levels(spec.level), caps=spec.cap_planes)
+here = check_brep(result.occ, spec.boundaries, caps=spec.cap_planes)
 print(json.dumps([threads, result.check.deviation_max, result.check.deviation_points, result.check.deviation_rms,
                   here.deviation_max, here.deviation_points, here.deviation_rms]))
 """

@@ -71,7 +71,7 @@ def _triangles_per_cell(spec: LatticeSpec, resolution: int, probe: int = 16) -> 
 
     g = (np.arange(probe + 1) / probe) * spec.cell_size
     pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1)
-    phi = spec.network.signed(spec.surface.field(pts, spec.cell_size), spec.level)
+    phi = spec.network.signed(spec.field.value(pts), spec.level)
     if not (phi.min() < 0 < phi.max()):
         return 6.0 * 2 * resolution**2  # caps only
     _, faces, _, _ = marching_cubes(phi, level=0.0)

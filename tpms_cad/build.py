@@ -95,7 +95,8 @@ def build_covering_lattice(spec: LatticeSpec, progress: Progress | None = None,
     outer caps and the joins between cells are checked only on the cut result. Corner
     fragments are dropped from the lattice as build_brep drops them (not reported: the cut
     decides what is left of the corners)."""
-    from .brep.assemble import as_compound, assemble_lattice
+    from .brep.assemble import assemble_lattice
+    from .occtools import as_compound
     from .parallel import one_blas_thread
 
     if spec.plates:
@@ -188,7 +189,8 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
 
             pending = Beside(beside, forks=True)
         from .analysis.verify import check_brep, volume
-        from .brep.assemble import as_compound, assemble_lattice, sample_faces
+        from .brep.assemble import assemble_lattice, sample_faces
+        from .occtools import as_compound
         from .brep.plates import add_plates
         from .occtools import may_have_occt_threads
 
@@ -233,8 +235,8 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         # the deviation is measured on the template cell's faces (and a few copies), which the
         # plates' fuse leaves as they are; validity, free edges and volume on the whole body
         try:
-            check = check_brep(shape, spec.surface, spec.cell_size, sk.levels, caps=spec.cap_planes,
-                               sample=sample_faces(asm, spec.cells), beside=forks_safe)
+            check = check_brep(shape, sk.boundaries, caps=spec.cap_planes,
+                               sample=sample_faces(asm), beside=forks_safe)
         except BaseException:
             if prepared is not None:
                 prepared.cancel()

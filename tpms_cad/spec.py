@@ -15,6 +15,7 @@ from .field.connectivity import LevelRange
 from .field.connectivity import level_range as _level_range
 from .field.levelset import solve_level, volume_fraction
 from .field.network import Network
+from .field.protocol import Boundary, Field, FieldSurface, SurfaceField, field_surface
 from .field.surfaces import Surface, get_surface
 
 MAX_CELLS = 50
@@ -46,6 +47,18 @@ class LatticeSpec:
     @property
     def porosity(self) -> float:
         return 1.0 - self.volume_fraction
+
+    @property
+    def field(self) -> Field:
+        """The field in mm that every stage after the level solve reads (field/protocol.py)."""
+        if isinstance(self.surface, FieldSurface):
+            return self.surface.source
+        return SurfaceField(self.surface, self.cell_size)
+
+    @property
+    def boundaries(self) -> list[Boundary]:
+        """The surfaces that bound the material: (field, level, outward side) each."""
+        return self.network.boundaries(self.field, self.level)
 
     @property
     def box_size(self) -> tuple[float, float, float]:
@@ -148,6 +161,9 @@ def _no_valid_range(surface: Surface, network: str) -> InputError:
     """Why a surface has no usable level at all (rather than an empty 'a < porosity < a')."""
     from .field.expression import PHASE_SYMBOLS
 
+    if isinstance(surface, FieldSurface):
+        return InputError(f"the field {surface.label} has no usable {network} network: at no level are the solid "
+                          "and its pores each one piece through x, y and z", param="field")
     unused = [str(s) for s in PHASE_SYMBOLS if s not in surface._sympy.free_symbols]
     why = (f"it does not depend on {', '.join(unused)}" if unused else
            "at no level are the solid and its pores each one piece through x, y and z")
@@ -159,10 +175,11 @@ def make_spec(
     type: str | None = None,
     *,
     equation: str | None = None,
+    field: Field | None = None,
     network: str | Network = "sheet",
     porosity: float | None = None,
     level: float | None = None,
-    cell_size: float = 1.0,
+    cell_size: float | None = None,
     cells: int | tuple[int, ...] = 1,
     tolerance: float | None = None,
     plates: float = 0.0,
@@ -173,9 +190,12 @@ def make_spec(
         type: a built-in type (gyroid, diamond, primitive, iwp, frd, lidinoid, or P, G, D, I-WP, ...),
             or None with equation.
         equation: your own 2 pi-periodic F(X, Y, Z), X = 2 pi x / L.
+        field: or your own field as a Python object in mm (tpms_cad.field.protocol.Field:
+            value, gradient, value_and_gradient, hessian of points, one period L on every
+            axis); the cell size is its period.
         network: "sheet" (-c <= F <= c) or "solid" (F <= c), or a Network.
         porosity / level: exactly one; the other is solved (valid ranges depend on type and network).
-        cell_size: cell edge in mm; cells: N or (NX, NY, NZ); tolerance: allowed deviation in mm
+        cell_size: cell edge in mm (default 1, or the field's period); cells: N or (NX, NY, NZ); tolerance: allowed deviation in mm
             (default 1e-3 x cell size).
         plates: thickness in mm of solid plates on the bottom and top faces (the chapter's
             compression set-up), fused to the lattice; 0 for none.
@@ -184,7 +204,18 @@ def make_spec(
     Raises:
         InputError: any input outside its range; the message names the parameter and the range.
     """
-    surface = get_surface(type, equation)
+    if field is not None:
+        if type is not None or equation is not None:
+            raise InputError("give one of type, equation and field", param="field")
+        surface = field_surface(field)
+        if cell_size is not None and _finite_number("cell_size", cell_size) != surface.cell_size:
+            raise InputError(f"cell_size is the field's period, {surface.cell_size:g} mm; got {cell_size!r}",
+                             param="cell_size")
+        cell_size = surface.cell_size
+    else:
+        surface = get_surface(type, equation)
+    if cell_size is None:
+        cell_size = 1.0
     network = Network.parse(network)
     rng = level_range(surface, network)
     if not rng.low < rng.high:

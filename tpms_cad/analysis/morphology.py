@@ -29,6 +29,7 @@ from scipy.spatial import cKDTree
 from ..field.connectivity import percolates
 from ..field.network import Network
 from ..field.numerics import newton_in_brackets
+from ..field.protocol import Boundary, SurfaceField
 from ..field.surfaces import TWO_PI, Surface
 from ..spec import LatticeSpec
 from .verify import level_set_distance
@@ -210,8 +211,9 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
     if spec.network is Network.SHEET:
         mid = level_samples(s, 0.0, lines)
         # cell size 2 pi: verify's Newton projection then works in phase units
-        t = (level_set_distance(s, TWO_PI, [-spec.level], mid.points)
-             + level_set_distance(s, TWO_PI, [spec.level], mid.points))
+        phases = SurfaceField(s, TWO_PI)
+        t = (level_set_distance([Boundary(phases, -spec.level, -1.0)], mid.points)
+             + level_set_distance([Boundary(phases, spec.level, 1.0)], mid.points))
         sheet_wall = (float(t.min()), float(np.sum(t * mid.weights) / mid.weights.sum()), float(t.max()))
         # a wall thinner than three voxels would leak in the voxel masks: refine the grid
         voxels = int(min(MAX_VOXELS, max(voxels, np.ceil(2 * TWO_PI / sheet_wall[0]))))

@@ -90,6 +90,10 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
                          "box lattices; the fill's own checks ran when it was written (its --report)")
     cells = _header_number(path, {"cells": h.get("cells", "[1, 1, 1]").strip("[] ")}, "cells",
                            lambda v: tuple(int(c) for c in v.split(",")))
+    if h["surface"] == "field":
+        name = h.get("equation", "field:").split(":", 1)[-1]
+        raise InputError(f"'{path}' was made from the Python field {name}: check it in Python with "
+                         f"tpms_cad.check_step(path, make_spec(field=..., level={h['level']}))")
     if h["surface"] == "custom":
         if "equation" not in h:
             raise InputError(f"'{path}' has a tpms-cad header for a custom surface without its equation=")
@@ -162,8 +166,7 @@ def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: f
         InputError: the file is missing or not a readable STEP solid.
     """
     shape = read_step(path)
-    levels = spec.network.levels(spec.level)
-    check = check_brep(shape, spec.surface, spec.cell_size, levels, caps=spec.cap_planes)
+    check = check_brep(shape, spec.boundaries, caps=spec.cap_planes)
     box = bounding_box(shape, 0.02 * spec.cell_size)
     failures = judge(check, spec.tolerance, spec.box_volume, spec.volume_fraction, max_fraction_error,
                      extra_volume=spec.plates_volume)

@@ -17,7 +17,7 @@ from OCP.GeomAbs import GeomAbs_Plane
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp_Explorer
 
-from ..field.surfaces import Surface
+from ..field.protocol import Boundary, field_of, levels_of
 from ..occtools import (edge_face_map, face_area, faces, has_triangulation, max_tolerance, mesh_faces,
                         triangles, triangulated_area, triangulation, uv_nodes, volume)
 from ..spec import Planes
@@ -141,9 +141,9 @@ def face_sample_points(shape, deflection: float, caps: Planes | None = None,
     return out
 
 
-def level_set_distance(surface: Surface, cell_size: float, levels: list[float], points: np.ndarray,
-                       iterations: int = 60) -> np.ndarray:
-    """Distance from each point to the nearest of the level sets F = s (Newton along grad F).
+def level_set_distance(boundaries: list[Boundary], points: np.ndarray, iterations: int = 60) -> np.ndarray:
+    """Distance from each point to the nearest of the boundaries' level sets F = s (Newton
+    along grad F; L below is the field's length).
 
     Deliberately its own Newton, not field.numerics' projection that built the geometry: the
     check must not share code with what it checks.
@@ -152,16 +152,17 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
     the surface: 8 steps from 99 L off a sphere stop 0.01 L short). A point still moving after
     `iterations` gets its last step's length added, so a deviation is never reported smaller
     than it was measured."""
-    f0 = surface.field(points, cell_size)
-    lv = np.asarray(levels)
+    field, cell_size = field_of(boundaries), field_of(boundaries).length
+    f0 = field.value(points)
+    lv = np.asarray(levels_of(boundaries))
     target = lv[np.argmin(np.abs(f0[:, None] - lv[None, :]), axis=1)]
     p = points.copy()
     active = np.arange(len(p))
     step_len = np.zeros(len(p))
     for _ in range(iterations):
         q = p[active]
-        f = surface.field(q, cell_size) - target[active]
-        g = surface.field_gradient(q, cell_size)
+        f = field.value(q) - target[active]
+        g = field.gradient(q)
         step = (f / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300))[:, None] * g
         p[active] = q - step
         step_len[active] = np.linalg.norm(step, axis=1)
@@ -171,22 +172,22 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
     return np.linalg.norm(p - points, axis=1) + np.where(step_len > 1e-12 * cell_size, step_len, 0.0)
 
 
-def deviation(shape, surface: Surface, cell_size: float, levels: list[float],
-              caps: Planes | None = None) -> tuple[float, float, int] | None:
-    """Largest and rms distance from the level sets of the points sampled inside the shape's
+def deviation(shape, boundaries: list[Boundary], caps: Planes | None = None) -> tuple[float, float, int] | None:
+    """Largest and rms distance from the boundaries of the points sampled inside the shape's
     faces that are not caps (face_sample_points), and how many there are; None without any."""
+    cell_size = field_of(boundaries).length
     clouds = face_sample_points(shape, 0.02 * cell_size, caps, tol=1e-6 * cell_size)
     if not clouds:
         return None
     pts = np.concatenate(clouds)
-    d = level_set_distance(surface, cell_size, levels, pts)
+    d = level_set_distance(boundaries, pts)
     return float(d.max()), float(np.sqrt(np.mean(d * d))), int(len(pts))
 
 
-def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
-               levels: list[float] | None = None, caps: Planes | None = None, sample=None,
+def check_brep(shape, boundaries: list[Boundary] | None = None, caps: Planes | None = None, sample=None,
                beside: bool = False) -> BrepCheck:
-    """Validity, topology counts, volume, slivers, tolerances and (given F) the deviation.
+    """Validity, topology counts, volume, slivers, tolerances and (given the boundaries the
+    faces should lie on: LatticeSpec.boundaries) the deviation.
 
     The deviation is measured on every face that is not a planar face in one of the cap
     planes (the box faces, and plate faces: LatticeSpec.cap_planes; without caps, on every
@@ -194,23 +195,22 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
     sample: a shape holding the faces to measure deviation and face areas on (a lattice's
     template cell and a few copies); validity, counts, volume and tolerances are always
     taken on the whole shape.
-    beside: measure the deviation in a forked child (pool.Beside) while this process checks
+    beside: measure the deviation in a forked child (parallel.Beside) while this process checks
     the rest: the meshing and sampling are a third of a cell's checks. Only where a fork is
     safe (no OCCT thread pool started in this process: occtools.may_have_occt_threads)."""
     measured = shape if sample is None else sample
-    measures_deviation = surface is not None and bool(levels)
+    measures_deviation = bool(boundaries)
     pending = None
     if beside and measures_deviation:
         from ..parallel import Beside
 
-        pending = Beside(lambda: deviation(measured, surface, cell_size, levels, caps))
+        pending = Beside(lambda: deviation(measured, boundaries, caps))
     try:
         result = _check_rest(shape, measured)
         if measures_deviation:
             # after the other checks: its meshing puts triangulations on the faces, which
             # smallest_face_area would read
-            found = pending.result() if pending is not None else deviation(measured, surface, cell_size,
-                                                                           levels, caps)
+            found = pending.result() if pending is not None else deviation(measured, boundaries, caps)
             if found is not None:
                 result.deviation_max, result.deviation_rms, result.deviation_points = found
     finally:

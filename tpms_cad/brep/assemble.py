@@ -13,53 +13,27 @@ not one per box.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 from OCP.BRep import BRep_Builder
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeVertex
 from OCP.Geom import Geom_Plane
 from OCP.Geom2d import Geom2d_Line
 from OCP.gp import gp_Ax3, gp_Dir, gp_Dir2d, gp_Pnt, gp_Pnt2d, gp_Vec
-from OCP.TopoDS import (
-    TopoDS,
-    TopoDS_Compound,
-    TopoDS_Edge,
-    TopoDS_Face,
-    TopoDS_Shell,
-    TopoDS_Solid,
-    TopoDS_Vertex,
-    TopoDS_Wire,
-)
-from skimage.measure import points_in_poly
+from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Edge, TopoDS_Face, TopoDS_Vertex, TopoDS_Wire
 
-from ..occtools import volume
 from ..errors import ValidationError
+from ..parallel import ordered_map
 from ..progress import Progress
+from .cap_regions import oriented, outer_face_regions
 from .fit import SplineCurve
 from .occ_splines import occ_curve, occ_pcurve, occ_surface
-from ..parallel import ordered_map
 from .runs import Run, edge_valence, find_runs, fit_run, shape_key
+from .shells import Assembly, Cell, FaceRecord, make_solids
 from .template import TemplateFit
-from .topology import CellSkeleton, Offset, Use, VertexRef, element, loop_points, loops_of, other_axes, root_point
+from .tiling import Tiling
+from .topology import CellSkeleton, Offset, Use, VertexRef, element, root_point
 
-Cell = tuple[int, int, int]
 EDGE_TOLERANCE_MARGIN = 1.25  # edge tolerance = margin x the largest gap measured along it
-
-
-@dataclass
-class FaceRecord:
-    face: TopoDS_Face
-    edges: list[tuple]  # global edge keys (for connectivity)
-    cell: Cell | None = None  # the cell of a chart face; None for a cap
-
-
-@dataclass
-class Assembly:
-    faces: list[FaceRecord] = field(default_factory=list)
-    solids: list[TopoDS_Solid] = field(default_factory=list)
-    dropped: list[float] = field(default_factory=list)  # volumes of dropped fragments
-    kept: set[int] = field(default_factory=set)  # indices into faces of the solids kept
 
 
 class LatticeBuilder:
@@ -207,10 +181,11 @@ class LatticeBuilder:
         wire.Closed(True)
         return wire, keys
 
-    def chart_face(self, index: int, cell: Cell) -> FaceRecord:
+    def chart_face(self, index: int, cell: Cell, corner: np.ndarray) -> FaceRecord:
+        """The template's chart `index` in `cell`, its surface moved to the cell's `corner` (mm)."""
         loop = self._elements(self._loops[index], cell)
         wire, keys = self._wire(loop)
-        surf = self._surfaces[index].Translated(gp_Vec(*map(float, np.array(cell, dtype=float) * self.L)))
+        surf = self._surfaces[index].Translated(gp_Vec(*map(float, corner)))
         # BRep_Builder, not MakeFace: MakeFace "checks inside" without pcurves and may flip the wire
         face = TopoDS_Face()
         self.bb.MakeFace(face, surf, self.tol)
@@ -260,70 +235,18 @@ class LatticeBuilder:
         return Geom2d_Line(gp_Pnt2d(float(a[0]), float(a[1])), gp_Dir2d(float(d[0]), float(d[1])))
 
 
-def oriented(sk: CellSkeleton, loop: list[Use], normal: np.ndarray) -> list[Use]:
-    """The loop turned counter-clockwise about normal (outer boundary of a forward face)."""
-    pts = loop_points(sk, loop)
-    area = 0.5 * np.sum(np.cross(pts, np.roll(pts, -1, axis=0)), axis=0)
-    if float(area @ normal) >= 0:
-        return loop
-    return [Use(u.kind, u.key, u.offset, not u.reversed) for u in reversed(loop)]
-
-
-def outer_face_regions(sk: CellSkeleton, cells: Cell, axis: int, side: int) -> list[tuple[list[Use], list[list[Use]]]]:
-    """The solid's regions on one outer face of the lattice, as (outer loop, holes).
-
-    The template's per-box cap loops are laid out over the face; straight pieces used twice
-    lie on box edges inside the face and drop out, which merges the boxes' regions."""
-    b, c = other_axes(axis)
-    count: dict[tuple, int] = {}
-    pieces: list[tuple[Use, VertexRef, VertexRef]] = []
-    for cb in range(cells[b]):
-        for cc in range(cells[c]):
-            cell = [0, 0, 0]
-            cell[axis] = 0 if side == 0 else cells[axis]
-            cell[b], cell[c] = cb, cc
-            for face_key, loops in sk.caps.items():
-                if face_key[0] != axis:
-                    continue
-                for cap in loops:
-                    for use in cap.loop:
-                        off = tuple(u + v for u, v in zip(use.offset, cell))
-                        el = element(sk, use)
-                        absolute = Use(use.kind, use.key, off, False)
-                        if absolute in count:
-                            count[absolute] += 1
-                            continue
-                        count[absolute] = 1
-                        pieces.append((absolute, el.start.shifted(off), el.end.shifted(off)))
-    kept = [p for p in pieces if count[p[0]] == 1]
-    if not kept:
-        return []
-    return _nest(sk, loops_of(kept), axis)
-
-
-def _nest(sk: CellSkeleton, loops: list[list[Use]], axis: int) -> list[tuple[list[Use], list[list[Use]]]]:
-    """Group planar loops into faces: a loop inside an even number of others is an outer
-    boundary, and holds the loops one level deeper that lie inside it."""
-    b, c = other_axes(axis)
-    polys = [loop_points(sk, lp)[:, [b, c]] for lp in loops]
-    inside = [[j for j in range(len(loops)) if j != i and points_in_poly(polys[i][:1], polys[j])[0]]
-              for i in range(len(loops))]
-    depth = [len(x) for x in inside]
-    faces = []
-    for i in range(len(loops)):
-        if depth[i] % 2:
-            continue
-        holes = [loops[j] for j in range(len(loops)) if depth[j] == depth[i] + 1 and i in inside[j]]
-        faces.append((loops[i], holes))
-    return faces
-
-
-def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell, keep_fragments: bool = False,
+def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell | Tiling, keep_fragments: bool = False,
                      fragment_fraction: float = 1e-2, progress: Progress | None = None) -> Assembly:
-    """Faces for every cell's charts plus caps on the outer boundary, grouped into solids."""
+    """Faces for every cell's charts plus caps on the outer boundary, grouped into solids.
+    cells: the counts (one template translated) or a Tiling saying where each cell's copy goes."""
     progress = progress or Progress.quiet()
+    tiling = cells if isinstance(cells, Tiling) else Tiling.translated(cells, sk.spec.cell_size)
+    if tiling.cell_size != sk.spec.cell_size or any(tiling.template_of(c) != 0 for c in tiling):
+        raise ValidationError("this assembly places one template, translated by the cell size; the tiling asks "
+                              "for another template or step")
+    cells = tiling.cells
     builder = LatticeBuilder(sk, fit)
-    asm = Assembly()
+    asm = Assembly(tiling=tiling)
     caps = []
     for axis in range(3):
         for side in (0, 1):
@@ -331,86 +254,25 @@ def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell, keep_fragm
             nodes[axis] = 0 if side == 0 else cells[axis]
             caps += [(outer, holes, axis, side, tuple(nodes)) for outer, holes in outer_face_regions(sk, cells, axis, side)]
     builder.join_runs([loop for outer, holes, *_ in caps for loop in [outer] + holes], cells)
-    cell_list = list(np.ndindex(*cells))
-    with progress.bar("building faces", total=len(cell_list)) as bar:
-        for cell in cell_list:
+    with progress.bar("building faces", total=len(tiling)) as bar:
+        for cell in tiling:
             for i in range(len(sk.charts)):
-                asm.faces.append(builder.chart_face(i, cell))
+                asm.faces.append(builder.chart_face(i, cell, tiling.translation(cell)))
             bar.update()
     for cap in caps:
         asm.faces.append(builder.cap_face(*cap))
-    _make_solids(asm, keep_fragments, fragment_fraction * sk.spec.volume_fraction * sk.spec.box_volume)
+    make_solids(asm, keep_fragments, fragment_fraction * sk.spec.volume_fraction * sk.spec.box_volume)
     return asm
 
 
-def sample_faces(asm: Assembly, cells: Cell) -> TopoDS_Compound:
+def sample_faces(asm: Assembly) -> TopoDS_Compound:
     """The faces the deviation and face-area checks measure: every cap, and the charts of the
-    first, the middle and the last cell (the others are translated copies of the same
-    surfaces and pcurves, so they differ only by where the copies sit)."""
-    last = tuple(n - 1 for n in cells)
-    middle = tuple(n // 2 for n in cells)
-    picked = {(0, 0, 0), middle, last}
+    cells the tiling says to check (Tiling.checked_cells)."""
+    picked = asm.tiling.checked_cells()
     builder = BRep_Builder()
     comp = TopoDS_Compound()
     builder.MakeCompound(comp)
     for i, rec in enumerate(asm.faces):
         if i in asm.kept and (rec.cell is None or rec.cell in picked):
             builder.Add(comp, rec.face)
-    return comp
-
-
-def _make_solids(asm: Assembly, keep: bool, smallest: float) -> None:
-    """One solid per connected shell (several shells in one solid would make cavities); shells
-    other than the one with the most faces are dropped below `smallest` (mm^3) and reported."""
-    parent = list(range(len(asm.faces)))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    owner: dict[tuple, int] = {}
-    for i, rec in enumerate(asm.faces):
-        for key in rec.edges:
-            j = owner.setdefault(key, i)
-            if j != i:
-                parent[find(i)] = find(j)
-    groups: dict[int, list[int]] = {}
-    for i in range(len(asm.faces)):
-        groups.setdefault(find(i), []).append(i)
-    builder = BRep_Builder()
-    ordered = sorted(groups.values(), key=lambda g: g[0])
-    main = max(range(len(ordered)), key=lambda k: len(ordered[k]))
-    for k, members in enumerate(ordered):
-        shell = TopoDS_Shell()
-        builder.MakeShell(shell)
-        for i in members:
-            builder.Add(shell, asm.faces[i].face)
-        shell.Closed(True)
-        solid = TopoDS_Solid()
-        builder.MakeSolid(solid)
-        builder.Add(solid, shell)
-        # faces are oriented outward by construction (the checks verify the volume's sign)
-        if keep or k == main:
-            asm.solids.append(solid)
-            asm.kept.update(members)
-            continue
-        vol = volume(solid)
-        if vol < 0:
-            raise ValidationError("a shell of the B-rep came out inside-out (negative volume)")
-        if vol >= smallest:
-            asm.solids.append(solid)
-            asm.kept.update(members)
-        else:
-            asm.dropped.append(vol)
-
-
-def as_compound(shapes: list) -> TopoDS_Compound:
-    """One compound holding the shapes (solids, shells, faces)."""
-    builder = BRep_Builder()
-    comp = TopoDS_Compound()
-    builder.MakeCompound(comp)
-    for s in shapes:
-        builder.Add(comp, s)
     return comp

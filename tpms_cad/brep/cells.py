@@ -186,7 +186,7 @@ def _refine_in_plane(sk: CellSkeleton, level: np.ndarray, pts: np.ndarray, axis:
     component dropped); level and axis per point, so every curve of the cell goes in one batch."""
     keep = np.ones((len(pts), 3))
     keep[np.arange(len(pts)), axis] = 0.0
-    return project_onto_levels(sk.spec.surface, sk.spec.cell_size, pts, level, keep=keep, iterations=iterations)
+    return project_onto_levels(sk.spec.field, pts, level, keep=keep, iterations=iterations)
 
 
 def _refine_batch(sk: CellSkeleton, pieces: list[tuple[np.ndarray, float, int]]) -> list[np.ndarray]:

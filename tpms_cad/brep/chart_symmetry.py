@@ -52,7 +52,16 @@ class Image:
 
 @lru_cache(maxsize=32)
 def axis_symmetries(surface: Surface) -> tuple[tuple[np.ndarray, int], ...]:
-    """(R, s) for every signed permutation matrix R but the identity with F(R p) = s F(p)."""
+    """(R, s) for every signed permutation matrix R but the identity with F(R p) = s F(p):
+    those a field declares (field/protocol.py), else those found by testing F."""
+    declared = getattr(getattr(surface, "source", None), "symmetries", None)
+    if declared is not None:
+        out = []
+        for R, s in declared:
+            R = np.array(R, dtype=float)
+            R.flags.writeable = False
+            out.append((R, int(s)))
+        return tuple(out)
     rng = np.random.default_rng(20261222)
     P = rng.uniform(0.0, TWO_PI, size=(_TEST_POINTS, 3))
     base = surface.value(P[:, 0], P[:, 1], P[:, 2])

@@ -106,7 +106,7 @@ def surface_pieces(sk: CellSkeleton, samples: np.ndarray) -> dict[tuple, list[tu
 def find_charts(sk: CellSkeleton, pieces: dict[tuple, list[tuple]]) -> None:
     """One chart per boundary loop in each box (pieces: surface_pieces), refused unless each
     piece is bounded by exactly one loop."""
-    m, L = sk.m, sk.spec.cell_size
+    m = sk.m
     pending = []  # (box, level, loop, vertices, normals) of each chart, axes found in one batch
     for box in np.ndindex(m, m, m):
         meshes = {li: mesh for li, *mesh in pieces.get(box, [])}
@@ -134,7 +134,7 @@ def find_charts(sk: CellSkeleton, pieces: dict[tuple, list[tuple]]) -> None:
                                           "and the surface's pieces disagree); " + MORE_BOXES)
                 taken.add(label)
                 mask = comp == label
-                g = sk.spec.surface.field_gradient(verts[mask], L) * sk.signs[li]
+                g = sk.spec.field.gradient(verts[mask]) * sk.signs[li]
                 pending.append((box, li, loop, verts[mask], g / np.linalg.norm(g, axis=1, keepdims=True)))
     axes = cone_axes([p[4] for p in pending])
     for (box, li, loop, verts, nrm), axis in zip(pending, axes):
@@ -198,7 +198,7 @@ def _components(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list
 
 # --- caps on the outer faces ------------------------------------------------------------------
 def _inside(sk: CellSkeleton, pts: np.ndarray) -> np.ndarray:
-    return sk.spec.network.inside(sk.spec.surface.field(pts, sk.spec.cell_size), sk.spec.level)
+    return sk.spec.network.inside(sk.spec.field.value(pts), sk.spec.level)
 
 
 def find_caps(sk: CellSkeleton) -> None:

@@ -21,6 +21,7 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ValidationError
+from ..field.protocol import Boundary
 from ..spec import LatticeSpec
 
 Offset = tuple[int, int, int]
@@ -116,6 +117,12 @@ class CellSkeleton:
     @property
     def m(self) -> int:
         return len(self.planes) - 1
+
+    @property
+    def boundaries(self) -> list[Boundary]:
+        """The levels with their outward sides, as boundaries of the spec's field (the checks read these)."""
+        field = self.spec.field
+        return [Boundary(field, level, side) for level, side in zip(self.levels, self.signs)]
 
     @property
     def n(self) -> int:

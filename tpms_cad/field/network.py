@@ -3,7 +3,8 @@
 A sheet network is the wall -c <= F <= c around the minimal surface (two level surfaces, F = -c
 and F = c, and two pore labyrinths); a solid network is one labyrinth filled, F <= c (one level
 surface). Every module that needs the levels, the outward side of a level, membership or a
-signed field asks the spec's Network instead of branching on a string.
+signed field asks the spec's Network instead of branching on a string; its boundaries()
+are what the checks, projections and fills read (field/protocol.py).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from enum import StrEnum
 import numpy as np
 
 from ..errors import InputError
+from .protocol import Boundary, Field
 
 
 class Network(StrEnum):
@@ -34,6 +36,10 @@ class Network(StrEnum):
         """The level surfaces that bound the network, lowest first."""
         return [-c, c] if self is Network.SHEET else [c]
 
+    def boundaries(self, field: Field, c: float) -> list[Boundary]:
+        """The network's bounding surfaces as boundaries of field: what downstream code reads."""
+        return [Boundary(field, level, side) for level, side in zip(self.levels(c), self.signs())]
+
     def signs(self) -> list[float]:
         """Per level of levels(): the outward normal is sign * grad F there."""
         return [-1.0, 1.0] if self is Network.SHEET else [1.0]
@@ -47,11 +53,6 @@ class Network(StrEnum):
         (F^2 - c^2) / (2c) has no kink at F = 0 (|F| - c does), so marching cubes interpolates it
         accurately even where the sheet is a voxel thick."""
         return (f * f - c * c) / (2.0 * c) if self is Network.SHEET else f - c
-
-    def distance(self, f: np.ndarray, grad_norm: np.ndarray, c: float) -> np.ndarray:
-        """First-order signed distance (< 0 inside) to the network's boundary, from F and |grad F|:
-        (|F| - c) / |grad F| for the sheet, (F - c) / |grad F| for the solid."""
-        return ((np.abs(f) if self is Network.SHEET else f) - c) / np.maximum(grad_norm, 1e-300)
 
     def nearest_level(self, f: np.ndarray, c: float) -> np.ndarray | float:
         """The level of the boundary surface on f's side: +-c for the sheet, c for the solid."""

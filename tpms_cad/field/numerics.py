@@ -13,10 +13,10 @@ from typing import Callable
 
 import numpy as np
 
-from .surfaces import Surface
+from .protocol import Field
 
 
-def project_onto_levels(surface: Surface, cell_size: float, points: np.ndarray, levels: np.ndarray | float,
+def project_onto_levels(field: Field, points: np.ndarray, levels: np.ndarray | float,
                         keep: np.ndarray | None = None, iterations: int = 4,
                         max_step: float | None = None) -> np.ndarray:
     """Newton steps p -= (F(p) - level) grad F / |grad F|^2 (mm), per point.
@@ -28,7 +28,7 @@ def project_onto_levels(surface: Surface, cell_size: float, points: np.ndarray, 
     """
     p = np.array(points, dtype=float)
     for _ in range(iterations):
-        f, g = surface.field_and_gradient(p, cell_size)
+        f, g = field.value_and_gradient(p)
         f = f - levels
         if keep is not None:
             g = np.where(keep, g, 0.0)

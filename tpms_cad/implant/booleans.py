@@ -14,6 +14,7 @@ from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeSolid
 from OCP.BRepLib import BRepLib
 from OCP.TopoDS import TopoDS, TopoDS_Shape
 
+from ..field.protocol import first_order_distance
 from ..occtools import shells, solids, volume
 from ..progress import Progress
 from ..spec import LatticeSpec
@@ -26,12 +27,10 @@ from .split_cut import split_boolean
 def _material_distance(spec: LatticeSpec, corner) -> Distance:
     """Signed distance (first order, < 0 in the material) to the lattice's level surfaces, the
     lattice's cell corner at `corner`."""
-    origin = np.asarray(corner, float)
+    origin, boundaries = np.asarray(corner, float), spec.boundaries
 
     def distance(points: np.ndarray) -> np.ndarray:
-        local = points - origin
-        grad = np.linalg.norm(spec.surface.field_gradient(local, spec.cell_size), axis=1)
-        return spec.network.distance(spec.surface.field(local, spec.cell_size), grad, spec.level)
+        return first_order_distance(boundaries, points - origin)
 
     return distance
 
@@ -120,7 +119,7 @@ def _surfaces_apart(a, b) -> float:
     other is not distance 0 here)."""
     from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 
-    from ..brep.assemble import as_compound
+    from ..occtools import as_compound
 
     try:
         dist = BRepExtrema_DistShapeShape(as_compound(shells(a)), as_compound(shells(b)))

@@ -70,10 +70,9 @@ class FillMesh:
 def network_distance(spec, points: np.ndarray) -> np.ndarray:
     """The network's signed field over its gradient's length: a first-order distance (mm),
     < 0 inside, on the same scale as the body's distance."""
-    L = spec.cell_size
-    f = spec.surface.field(points, L)
-    g = np.linalg.norm(spec.surface.field_gradient(points, L), axis=1)
-    return spec.network.signed(f, spec.level) / np.maximum(g, 1e-3 * np.pi / L)
+    f = spec.field.value(points)
+    g = np.linalg.norm(spec.field.gradient(points), axis=1)
+    return spec.network.signed(f, spec.level) / np.maximum(g, 1e-3 * np.pi / spec.cell_size)
 
 
 def grid_axes(lo: np.ndarray, hi: np.ndarray, h: float) -> list[np.ndarray]:
@@ -218,14 +217,13 @@ def _onto_levels(verts: np.ndarray, d_body: np.ndarray, spec, corner: np.ndarray
     sheet, which biased the volume by -1.5 % at 48 samples per cell. A vertex is the
     lattice's where the network's field, not the body's or the skin's, decides phi = 0.
     (verts and corner in grid coordinates: mm from the first sample.)"""
-    L, surface = spec.cell_size, spec.surface
     q = verts - corner
     d_net = network_distance(spec, q)
     d_b = ndimage.map_coordinates(d_body, (verts / h).T, order=1, mode="nearest")
     lattice = d_net > d_b if not skin else (d_net > d_b) & (d_net < -d_b - skin)
-    target = spec.network.nearest_level(surface.field(q[lattice], L), spec.level)
+    target = spec.network.nearest_level(spec.field.value(q[lattice]), spec.level)
     out = verts.copy()
-    out[lattice] = project_onto_levels(surface, L, q[lattice], target, max_step=0.5 * h) + corner
+    out[lattice] = project_onto_levels(spec.field, q[lattice], target, max_step=0.5 * h) + corner
     return out
 
 

@@ -122,8 +122,8 @@ def tangency_angle(spec: LatticeSpec, corner, points: np.ndarray, normals: np.nd
         return 90.0
     L = spec.cell_size
     q = points - np.asarray(corner, float)
-    f = spec.surface.field(q, L)
-    g = spec.surface.field_gradient(q, L)
+    f = spec.field.value(q)
+    g = spec.field.gradient(q)
     gn = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
     theta = np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", g, normals)) / gn, 0.0, 1.0))
     kappa = 2 * np.pi / L

@@ -128,7 +128,7 @@ def points_inside_missing_lattice(body: Body, spec: LatticeSpec, corner, skin: f
         region = cut_region(body, skin)
     lo, hi = body.bounds()
     points = lo + np.random.default_rng(0).random((n, 3)) * (hi - lo)
-    in_lattice = spec.network.inside(spec.surface.field(points - np.asarray(corner), spec.cell_size), spec.level)
+    in_lattice = spec.network.inside(spec.field.value(points - np.asarray(corner)), spec.level)
     if body.distance is not None:
         inside = body.distance(points) < -skin
         if (inside & in_lattice).any():

@@ -134,7 +134,7 @@ def measure(shape, plan: FillPlan, boundaries: list) -> tuple[BrepCheck, int, in
             cut_off += 1
     if lattice_pts:
         pts = np.concatenate(lattice_pts) - np.array(plan.corner)
-        d = level_set_distance(spec.surface, L, spec.network.levels(spec.level), pts)
+        d = level_set_distance(spec.boundaries, pts)
         check.deviation_max, check.deviation_rms = float(d.max()), float(np.sqrt(np.mean(d * d)))
         check.deviation_points = int(len(pts))
     return check, cut_faces, cut_off

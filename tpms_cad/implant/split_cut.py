@@ -38,7 +38,7 @@ from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 
 from ..occtools import volume
-from ..brep.assemble import as_compound
+from ..occtools import as_compound
 from ..occtools import edge_face_map, faces, faces_of_edge, occt_threads
 from .bodies import Distance
 

@@ -41,7 +41,7 @@ class MeshResult:
 
 def implicit_solid(spec: LatticeSpec, points: np.ndarray) -> np.ndarray:
     """phi(points) < 0 inside the solid; smooth across the sheet's mid-surface (Network.signed)."""
-    return spec.network.signed(spec.surface.field(points, spec.cell_size), spec.level)
+    return spec.network.signed(spec.field.value(points), spec.level)
 
 
 def _grid_axes(spec: LatticeSpec, resolution: int) -> list[np.ndarray]:
@@ -101,8 +101,8 @@ def project_to_levels(spec: LatticeSpec, verts: np.ndarray, h: float, iterations
     movable = ~on_grid
     p = verts[movable].copy()
     fixed = (np.abs(p) < 1e-9 * h) | (np.abs(p - box) < 1e-9 * h)  # coordinates on a box plane
-    target = spec.network.nearest_level(spec.surface.field(p, spec.cell_size), spec.level)
-    p = project_onto_levels(spec.surface, spec.cell_size, p, target, keep=~fixed, iterations=iterations,
+    target = spec.network.nearest_level(spec.field.value(p), spec.level)
+    p = project_onto_levels(spec.field, p, target, keep=~fixed, iterations=iterations,
                             max_step=0.5 * h)
     out = verts.copy()
     out[movable] = np.clip(p, 0.0, box)
