@@ -213,7 +213,7 @@ def curve_sample_spacing(spec: LatticeSpec) -> float:
 
 
 def _same_point(a: np.ndarray, b: np.ndarray) -> bool:
-    """np.allclose for two (row, col) points, without its 70 us per call (a cell has thousands)."""
+    """np.allclose for two (row, col) points, without its per-call overhead (a cell has thousands)."""
     return all(abs(x - y) <= 1e-8 + 1e-5 * abs(y) for x, y in zip(a.tolist(), b.tolist()))
 
 

@@ -6,8 +6,8 @@ under 6 (three with F o R = -F, which swap its two level surfaces). Their cut pl
 mirror-symmetric, so such a map carries boxes onto boxes and a chart onto another chart of the
 same skeleton. A chart's surface is then the image of the other's: its poles mapped by the
 isometry are the exact image, as good a fit of the image chart as a fit of its own (the level
-set maps onto itself). The diamond cell at porosity 0.7 fits 23 of its 152 charts and 31 of its
-441 curves (docs/brep.md has the other types).
+set maps onto itself). So a cell fits only the charts and curves that are no earlier one's
+image (docs/brep.md has how many that leaves for each type).
 
 A chart counts as an image only when its loop's corners (the exact roots its curves start at)
 are the mapped corners of the other's, one for one, to 1e-9 L, on the mapped level, and its

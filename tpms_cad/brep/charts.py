@@ -72,7 +72,7 @@ def euler_characteristics(labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 def boundary_euler_characteristics(labels: np.ndarray, faces: np.ndarray, on_face: np.ndarray) -> np.ndarray:
     """euler_characteristics of the pieces of a box's marching-cubes mesh without counting
-    edges (sorting them cost the I-WP cell's skeleton 0.25 s): the mesh's boundary runs along
+    edges (sorting them is the slow part of the count): the mesh's boundary runs along
     the box's faces, every edge lies in two triangles except one per boundary vertex
     (2E = 3F + B), and V - E + F = V - F/2 - B/2. B counts the vertices on the box's faces,
     which may hold more than the boundary's (where a sample lies at the level): the count is
@@ -86,8 +86,8 @@ def boundary_euler_characteristics(labels: np.ndarray, faces: np.ndarray, on_fac
 def surface_pieces(sk: CellSkeleton, samples: np.ndarray) -> dict[tuple, list[tuple]]:
     """Per box: (level, vertices, piece label of each vertex) of every level the surface
     crosses there. Refused as soon as a piece is not a disk (its Euler characteristic is not
-    1), before any curve is traced: an I-WP plane set that holds an annulus (porosity 0.7)
-    failed after 0.5 s of curves and charts, and now fails on its meshes. The boxes go slab by
+    1), before any curve is traced: a plane set that holds an annulus (the I-WP's first set at
+    porosity 0.7) fails on its meshes, not after its curves and charts. The boxes go slab by
     slab (x), so it fails after the slab that holds the annulus."""
     m = sk.m
     pieces: dict[tuple, list[tuple]] = {}
@@ -153,7 +153,7 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
     """For each set of unit normals, the axis of (nearly) the narrowest cone holding them.
 
     Steps toward the worst-served normal with shrinking weights (Badoiu-Clarkson); it makes
-    the height fields flatter than the mean normal does (D at porosity 0.5: 68 -> 55 deg).
+    the height fields flatter than the mean normal does (docs/brep.md, step 4).
     All charts go in one batch (padded with their own first normal) on an evenly strided
     sample of `sample` to 2 `sample` normals each: the axis needs the spread, not every vertex."""
     if not normals:
@@ -165,7 +165,7 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
     w /= np.linalg.norm(w, axis=1, keepdims=True)
     rows = np.arange(len(N))
     for k in range(iterations):
-        worst = N[rows, np.argmin(np.matmul(N, w[:, :, None])[..., 0], axis=1)]  # 4x einsum's speed
+        worst = N[rows, np.argmin(np.matmul(N, w[:, :, None])[..., 0], axis=1)]  # matmul: faster than einsum here
         w = w + (worst - w) / (k + 2)
         w /= np.linalg.norm(w, axis=1, keepdims=True)
     return w
@@ -174,8 +174,8 @@ def cone_axes(normals: list[np.ndarray], iterations: int = 300, sample: int = 25
 def _components(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Of each (vertices, faces, vertices on the box's faces) mesh: its vertices' piece labels
     (0, 1, ...) and each piece's Euler characteristic. One graph of all the meshes side by
-    side, so scipy is called once per slab, not once per box and level (659 calls took 0.6 s
-    on the I-WP cell)."""
+    side, so scipy is called once per slab, not once per box and level (its per-call cost
+    dominated when each box and level was a call)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 

@@ -35,8 +35,8 @@ def greville(knots: np.ndarray) -> np.ndarray:
 
 def design(knots: np.ndarray, x: np.ndarray, degree: int = DEGREE) -> np.ndarray:
     """Dense basis matrix B[i, j] = N_j(x_i) (x clipped into the knot range): the spline whose
-    coefficients are the identity, which is 5-8x faster than the sparse design_matrix for the
-    small fits here (no sparse round trip; construct_fast skips the checks of a knot vector,
+    coefficients are the identity, faster than the sparse design_matrix for the small fits
+    here (no sparse round trip; construct_fast skips the checks of a knot vector,
     which clamped_knots or runs._spread made)."""
     x = np.clip(np.asarray(x, dtype=float), knots[degree], knots[-degree - 1])
     return BSpline.construct_fast(knots, np.eye(len(knots) - degree - 1), degree)(x)
@@ -55,7 +55,7 @@ class SplineCurve:
     poles: np.ndarray
 
     def __reduce__(self):
-        """Pickled as two strings of float64 bytes: a cell's fit holds about 2,000 curves and
+        """Pickled as two strings of float64 bytes: a cell's fit holds thousands of curves and
         pcurves, which go from the fit workers to the forked child and on to the command, and
         numpy's own pickling of their arrays was most of that time."""
         poles = np.ascontiguousarray(self.poles, dtype=float)
@@ -135,8 +135,8 @@ _POTRF, _POTRS = get_lapack_funcs(("potrf", "potrs"), (np.zeros((1, 1)),))  # fl
 def cholesky_solve(normal: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """x with normal x = rhs (normal symmetric positive definite): scipy's
     cho_solve(cho_factor(normal), rhs), the same LAPACK routines on the same arguments and so
-    the same numbers, without its checks and array-API wrapper (0.08 ms a call, 7,700 calls in
-    an I-WP cell's fits). Raises LinAlgError when normal is not positive definite or the
+    the same numbers, without its checks and array-API wrapper (their cost is per call, and a
+    cell's fits make thousands of calls). Raises LinAlgError when normal is not positive definite or the
     solution is not finite (where scipy's checks raised ValueError on non-finite input)."""
     c, info = _POTRF(normal, lower=False, overwrite_a=False, clean=False)
     if info != 0:
@@ -149,7 +149,7 @@ def cholesky_solve(normal: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 def _least_squares(A: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Normal equations by Cholesky: B-spline Gram matrices are well conditioned, and this is
-    ~30x faster than an SVD for the hundreds of small fits a cell needs."""
+    much faster than an SVD for the hundreds of small fits a cell needs."""
     return cholesky_solve(A.T @ A, A.T @ rhs)
 
 

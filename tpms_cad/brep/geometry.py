@@ -129,7 +129,7 @@ class ChartSurface:
         chart frame but leaves a larger gap (the height error, not the distance), and OCCT's
         STEP reader, which re-runs SameParameter on every edge, swaps such a pcurve for the
         closest-point one it makes itself: the faces' trimming and the re-read volume moved
-        by 5e-6 (gyroid cell). A closest-point pcurve is what it would make, so it is kept."""
+        (docs/brep.md, step 7). A closest-point pcurve is what it would make, so it is kept."""
         params = [c.samples(16) for c, _ in curves]
         checks = [c.samples(64) for c, _ in curves]  # the gap peaks between fitted samples
         pts = np.concatenate([c(t) + shift for (c, shift), t in zip(curves, params)])
@@ -213,7 +213,7 @@ class _GridFits:
         self.sk, self.chart, self.frame, self.data = sk, chart, frame, data
         self._bases: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         # a grid's surface, kept: the descent in fewest_poles asks again for grids the ladder
-        # (or an earlier step) already fitted on these samples (the gyroid cell: 709 asks, 585 grids)
+        # (or an earlier step) already fitted on these samples
         self._fitted: dict[tuple[int, int], ChartSurface] = {}
 
     def _basis(self, axis: int, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -243,8 +243,9 @@ class _GridFits:
         material's outward normals), so the material grows by it. The least squares make all
         the samples' residuals sum to zero (the basis sums to one and the penalty spares
         constants), so this is the boundary samples' residuals with the sign turned: how far
-        the fit leans off the exact boundary points, into the inside. It finds 0.34-0.47 of
-        the volume fraction's checked bias where that bias matters (api.BIAS_MARGIN)."""
+        the fit leans off the exact boundary points, into the inside. Where the volume
+        fraction's checked bias matters it finds its sign but only part of its size, hence
+        api.BIAS_MARGIN (docs/brep.md has the table)."""
         d, n = self.data, self.data.boundary
         (_, Bu, _), (_, Bv, _) = self._basis(0, cs.poles[0]), self._basis(1, cs.poles[1])
         return float(np.sum(tensor_values(Bu[n:], cs.height.coef, Bv[n:]) - d.h[n:])) * d.cell
@@ -269,7 +270,7 @@ def fit_chart(sk: CellSkeleton, chart: Chart, target: float) -> ChartSurface:
     """The smallest pole grid found whose surface keeps target to the level set on this chart.
 
     After a miss the next grid is predicted from the bicubic rate (error ~ n^-4), undershot by
-    10 % and at most three steps of POLE_COUNTS on: about two fits per chart instead of five.
+    10 % and at most three steps of POLE_COUNTS on: fewer fits than one step at a time.
     The longer side takes the ladder's count and the shorter one its share by aspect ratio;
     fewest_poles then walks down from the first grid that keeps target."""
     e1, e2, w = chart_frame(chart.normal)
@@ -299,15 +300,15 @@ def fit_chart(sk: CellSkeleton, chart: Chart, target: float) -> ChartSurface:
 
 
 # Grid changes tried from a fitting grid, fewest poles first: one row or column fewer, or two
-# or three fewer along one side for one more along the other (with these the descent ends at
-# the smallest grid an exhaustive search finds on the diamond cell: 3,504 poles, 851 fits).
+# or three fewer along one side for one more along the other (with these the descent ends
+# where an exhaustive search over grids does: docs/brep.md, step 4).
 _SHRINK_MOVES = ((-1, 0), (0, -1), (-2, 1), (1, -2), (-3, 1), (1, -3))
 
 
 def fewest_poles(fits: _GridFits, cs: ChartSurface, target: float) -> ChartSurface:
     """Walk down from a grid that keeps target while a smaller one still does: a greedy
-    descent (about three more fits per chart) that gives a diamond cell 17 % fewer surface
-    poles than the ladder's first fitting grid."""
+    descent that costs a few more fits per chart and leaves fewer surface poles than the
+    ladder's first fitting grid (docs/brep.md, step 4)."""
     tried: set[tuple[int, int]] = set()
     while True:
         nu, nv = cs.poles

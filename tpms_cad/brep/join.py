@@ -1,10 +1,10 @@
 """Join level curves that meet at a vertex no third curve reaches: fewer edges and vertices.
 
 Merging charts across a box face removes the curve on that face, and the roots at its two
-ends are left where just two curves of one plane meet, crossing a box edge smoothly (the
-I-WP cell at porosity 0.7 has 314 such vertices among 732). Both curves bound the same two
-faces, so they are one edge: their points are joined into one curve (fitted as one spline)
-and every loop uses it once. Only curves of one plane inside one cell are joined (the box
+ends are left where just two curves of one plane meet, crossing a box edge smoothly (many of
+a merged cell's vertices: docs/brep.md, step 6). Both curves bound the same two faces, so
+they are one edge: their points are joined into one curve (fitted as one spline) and every
+loop uses it once. Only curves of one plane inside one cell are joined (the box
 edge between them is not on a cell boundary), so a lattice cut at its cells never cuts a
 joined curve, and caps, which are made per box face and laid out per cell, keep their pieces
 here (runs.py joins the runs a lattice's outer planes leave, when the lattice is assembled).

@@ -1,12 +1,13 @@
 """Merge neighbouring charts across box faces inside the cell: fewer, larger B-spline faces.
 
-The uniform box grid cuts the level surfaces into more disks than a height field needs (an
-I-WP cell into 528). Two charts of the same level that share exactly one level curve on a box
-face inside the cell (never on the cell's own boundary planes, where lattices are cut and
-capped) are one disk again once that curve is removed; they are merged when the union's
-normals still fit in a cone of MERGE_CONE_DEG and their boundaries touch nowhere else (a pinch
-would make the union an annulus). Narrowest unions go first; each round merges disjoint pairs,
-until none qualifies. Everything stays deterministic: ties break by chart order.
+The uniform box grid cuts the level surfaces into more disks than a height field needs
+(docs/brep.md, step 5, has the counts). Two charts of the same level that share exactly one
+level curve on a box face inside the cell (never on the cell's own boundary planes, where
+lattices are cut and capped) are one disk again once that curve is removed; they are merged
+when the union's normals still fit in a cone of MERGE_CONE_DEG and their boundaries touch
+nowhere else (a pinch would make the union an annulus). Narrowest unions go first; each
+round merges disjoint pairs, until none qualifies. Everything stays deterministic: ties break
+by chart order.
 """
 
 from __future__ import annotations
@@ -69,9 +70,7 @@ def _pair_cones(charts: list[Chart], pairs: list[tuple[int, int]], known: dict,
     there, so a new chart cannot take a freed one's id), and its normals are not gathered
     again. Most of the later rounds' pairs are. A pair whose _cone_lower_bound is past
     cone_limit is never merged, whatever its axis: it gets no axis and the bound as its cone,
-    without the axis search (the cone found would be larger still; the merges are the same).
-    Of the pairs a round compares, the bound settles 557 of 2,297 on the I-WP cell and 954 of
-    1,325 on the diamond's (none on the gyroid's, whose pairs over the limit are not so far over)."""
+    without the axis search (the cone found would be larger still; the merges are the same)."""
     todo = []
     for i, j in pairs:
         key = (id(charts[i]), id(charts[j]))

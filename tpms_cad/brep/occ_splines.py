@@ -19,8 +19,8 @@ from .geometry import ChartSurface
 
 def _knots(knots: np.ndarray) -> tuple[Array1_double, Array1_int]:
     """(distinct knots, multiplicities) as OCC arrays. A knot vector is sorted, so its runs
-    are counted in one pass over a Python list: np.unique's sort and numpy calls took half of
-    a cell's conversions (1,900 knot vectors on the diamond cell). OCC copies the arrays."""
+    are counted in one pass over a Python list: on vectors this short np.unique's sort and
+    numpy's per-call cost outweigh the work, and a cell converts thousands. OCC copies the arrays."""
     values: list[float] = []
     mults: list[int] = []
     for v in knots.tolist():

@@ -12,9 +12,9 @@ from ..spec import LatticeSpec
 # field; a type may list several sets, and each spec takes the one whose box edges the surface
 # crosses farthest from the box corners and from its other crossings (see `root_clearance`).
 # The I-WP's planes off its mirror planes 0 and 1/2 meet some level surface near-tangentially
-# at every fixed position (k/8 leaves 0.004 L at porosity 0.6, and gmsh then makes slivers);
-# the three alternatives, found by a search over 101 mirror-symmetric sets at sheet porosity
-# 0.30-0.97 and solid 0.15-0.89, keep every crossing >= 0.0056 L from its neighbours.
+# at every fixed position (k/8 puts a crossing next to a box corner at some porosity, and gmsh
+# then makes slivers); the three alternatives, found by a search over mirror-symmetric sets,
+# keep every crossing clear of its neighbours over the valid porosities (docs/brep.md, step 1).
 DEFAULT_PLANES: dict[str, tuple[tuple[float, ...], ...]] = {
     "primitive": ((0, 1 / 4, 1 / 2, 3 / 4),),
     "gyroid": ((0, 1 / 4, 1 / 2, 3 / 4),),

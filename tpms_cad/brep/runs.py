@@ -7,7 +7,7 @@ without geometry: both curves are pieces of one smooth level curve of the plane.
 them becomes one edge, its curve fitted once through the pieces' refined points with knots at
 the joints, if that takes at most EXTRA_POLES more poles than the pieces had; its pcurve on
 the chart is found as every pcurve is, and on the cap its poles are mapped into the plane.
-A diamond 0.7 cell loses 52 of its 585 edges and 3 % of its file. Inside a cell join.py has
+Fewer edges make a smaller file (docs/brep.md, step 6). Inside a cell join.py has
 joined such runs already; on a cell face the neighbour cell's curves reach every root, so
 runs are looked for only where the lattice is capped, once the lattice's size is known.
 """

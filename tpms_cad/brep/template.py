@@ -35,7 +35,7 @@ class TemplateFit:
     @property
     def volume_bias(self) -> float:
         """The cell's material volume (mm^3) the chart fits add, by their own estimate
-        (ChartSurface.bias; about 0.34-0.47 of the checked one where it matters, docs/brep.md):
+        (ChartSurface.bias; a part of the checked one where it matters, docs/brep.md):
         divided by the cell's volume, the volume fraction's bias."""
         return sum(cs.bias for cs in self.surfaces)
 

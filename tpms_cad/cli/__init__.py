@@ -80,8 +80,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def run() -> None:
     """The tpms-cad console script: main(), then exit without tearing down the interpreter.
 
-    Unloading OCCT's extension modules at interpreter exit takes 0.6-0.9 s, a fifth of a unit
-    cell's command. Every output is written and closed by then, so once the exit handlers have
+    Unloading OCCT's extension modules at interpreter exit is slow, a sizeable share of a
+    unit cell's command (docs/brep.md). Every output is written and closed by then, so once the exit handlers have
     run and the streams are flushed, the process leaves with os._exit. Where another thread is
     still working (none of ours is) the normal exit waits for it instead."""
     import atexit

@@ -6,7 +6,7 @@ exactly (Newton on grad F = 0 with the exact Hessian, from every grid minimum of
 between two consecutive critical values one percolation test on a grid settles the
 topology for the whole interval, far from any pinch-off where a grid could be fooled.
 
-That takes about a second per surface, so the built-in types read their ranges from
+That is too slow for every command, so the built-in types read their ranges from
 data/level_ranges.json, written by this same code (scripts/make_level_ranges.py; a test
 recomputes it). level_range is the entry point; it computes whatever is not in the file.
 """

@@ -5,8 +5,8 @@ volume fraction is integrated exactly along lines: on each of n*n lines parallel
 roots of F = s are found (sign changes on m samples, then safeguarded Newton with the exact
 dF/dZ), which gives the exact length of {F <= s} on that line; the midpoint rule over the
 periodic (X, Y) plane does the rest. Its error comes from the lines that graze the surface
-(the length of {F <= s} has a square-root fold there); measured against n = 640 the default
-n = m = 256 is within 5e-5 in volume fraction (docs/levelset.md has the table).
+(the length of {F <= s} has a square-root fold there); the default n = m = 256 is set by
+the convergence table against n = 640 in docs/levelset.md.
 
 Lines that a symmetry of F maps onto each other have the same length, so one line per orbit
 is measured and weighted by the orbit's size (symmetry.py): the same sum to rounding (1e-15),
@@ -35,7 +35,7 @@ from .symmetry import line_orbits
 NETWORKS = tuple(n.value for n in Network)
 DEFAULT_LINES = 256
 _CHUNK = 1024  # lines per evaluation of F when sampling
-_COARSE_LINES = 64  # where the Newton solve starts: ~1e-3 from the n = 256 root, in milliseconds
+_COARSE_LINES = 64  # where the Newton solve starts: ~1e-3 from the n = 256 root, and cheap
 
 
 @dataclass(frozen=True)

@@ -39,8 +39,8 @@ _BUILTIN = [
 def lambdified(expression: str, kind: str, generated: bool = True) -> Callable:
     """F ("value"), its gradient, both ("value_gradient"), dF/dZ ("dz") or Hessian as a
     vectorised numpy function of (X, Y, Z). Built-in expressions come from surface_code.py
-    (generated from these same expressions), others from sympy: sympy costs ~0.35 s to
-    import, so only custom equations pay for it."""
+    (generated from these same expressions), others from sympy: sympy is slow to import,
+    so only custom equations pay for it."""
     from .surface_code import FUNCTIONS
 
     if generated and (expression, kind) in FUNCTIONS:

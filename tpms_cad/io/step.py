@@ -1,18 +1,18 @@
 """STEP output in millimetres, with the design parameters in the file header.
 
 Written with OCCT's STEPControl_Writer directly (no build123d import on the command line's
-path: it costs ~2 s of start-up): units mm, pcurves on, a fixed timestamp so the same inputs
+path: its import is slow): units mm, pcurves on, a fixed timestamp so the same inputs
 give the same bytes, the product named after the lattice, and FILE_DESCRIPTION holding the
 design parameters (type, network, porosity, c, ...) so any CAD user can see what the file is.
 
 Pcurves are written by default: without them a reader re-projects the edges and the
-re-read volume moves by up to 4e-4 (diamond cell); with them it agrees to 1e-11.
+re-read volume moves; with them it agrees to rounding (docs/brep.md, step 11).
 
 The file's uncertainty (GLOBAL_UNCERTAINTY_ASSIGNED_CONTEXT) is the shape's largest edge
 tolerance, rounded up to two digits: STEP carries no per-edge tolerances, and OCCT's reader
 re-runs SameParameter on every edge against that value. The writer's default (an average,
 written to one digit) was below the gaps of some edges, so the reader replaced their pcurves
-(4-pole B-splines by lines) and the diamond 0.9 cell's re-read volume moved by 5e-4.
+(4-pole B-splines by lines) and the re-read volume moved (docs/brep.md, step 11).
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ from .step_compact import share_identical_leaves
 
 FIXED_TIMESTAMP = "2000-01-01T00:00:00"
 # Reals are written to 10 significant digits (OCCT writes 13): a rounding of 5e-11 of the
-# model's size is far below the smallest tolerance (1e-5 L) and the edge gaps (~1e-7 L), and
-# the re-read volume of the diamond and I-WP cells moves by 4e-11 and 2e-10. Files shrink 5-6 %.
+# model's size is far below the smallest tolerance (1e-5 L) and the edge gaps, and the files
+# are smaller (docs/brep.md, step 11, has the sizes and the re-read volumes).
 SIGNIFICANT_DIGITS = 10
 
 

@@ -1,13 +1,12 @@
 """Share identical geometric leaves in a STEP file's DATA section.
 
-OCCT's writer gives every pcurve its own 2-D representation context (about 130 bytes each)
-and writes a vertex's point again as the first and last pole of every curve that ends there.
-A diamond cell's 1.49 MB file held 1,170 identical contexts (10 % of it) and 3,403 repeated
-points (15 %). STEP lets one instance be referenced from many places, so each distinct point,
-direction and 2-D context is written once and references to its repeats point at it instead
-(entity numbers keep their gaps, which the format allows). Only unnamed entities that
-reference nothing are shared: topology (vertices, edges) is never merged, so the shape that a
-reader builds is the same.
+OCCT's writer gives every pcurve its own 2-D representation context and writes a vertex's
+point again as the first and last pole of every curve that ends there: much of a cell's file
+is such repeats (docs/brep.md, "The STEP text"). STEP lets one instance be referenced from
+many places, so each distinct point, direction and 2-D context is written once and references
+to its repeats point at it instead (entity numbers keep their gaps, which the format allows).
+Only unnamed entities that reference nothing are shared: topology (vertices, edges) is never
+merged, so the shape that a reader builds is the same.
 """
 
 from __future__ import annotations
