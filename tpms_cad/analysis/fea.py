@@ -102,7 +102,7 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
 
     A size other than the default refines (or coarsens) the curvature sizing with it
     (curvature_elements), so that a smaller size is a finer mesh everywhere: with the
-    curvature count fixed, size 0.08 gave a gyroid cell fewer tets than 0.1 (7715 vs 8487).
+    curvature count fixed, a smaller size could give fewer tets (docs/fea.md).
     Quadratic tets that fail the SICN bar curved are straightened (mesh.tets.tet_mesh's straighten;
     result.straight_sided) before giving up. force: solve on a mesh below the quality bar, and
     past the memory estimates."""

@@ -74,10 +74,9 @@ def volume(shape, eps: float | None = None) -> float:
     """Volume; eps asks for adaptive integration to that relative error (slow on lattices).
 
     The default Gauss rule gives identical numbers for identical geometry, which is what a
-    re-read comparison needs. Since the lean fits (few knots, so few Gauss points) it is 2e-5
-    relative below eps = 1e-11 on the diamond cell and 1.5e-5 on the I-WP (6e-6 and 5e-6 in
-    volume fraction, against the 1e-3 allowed); adaptive integration to 1e-8 costs 12x
-    (diamond) and 4x (I-WP) the time."""
+    re-read comparison needs. Since the lean fits (few knots, so few Gauss points) it reads a
+    little low, far inside the volume fraction's gate, where adaptive integration would cost
+    several times the time (docs/brep.md has both)."""
     props = GProp_GProps()
     if eps is None:
         BRepGProp.VolumeProperties_s(shape, props)
@@ -89,16 +88,16 @@ def volume(shape, eps: float | None = None) -> float:
 def face_area(face, eps: float = 1e-3) -> float:
     """Area to a relative error of about eps (adaptive integration).
 
-    The sliver check and the report need a few digits: at 1e-3 the faces of our cells land
-    within 1e-4 of the area at 1e-9, five times faster than OCCT's fixed Gauss rule on the
-    I-WP cell (0.12 s against 0.63 s for its 156 faces)."""
+    The sliver check and the report need a few digits: eps = 1e-3 gives them, and on our
+    cells' faces faster than OCCT's fixed Gauss rule (docs/brep.md)."""
     props = GProp_GProps()
     BRepGProp.SurfaceProperties_s(face, props, eps, True)
     return props.Mass()
 
 
 # faces whose triangulated area is below this many times the least exact one found are
-# integrated (triangulated areas were within -11 % / +2 % of the exact ones on a D 10 cylinder fill)
+# integrated: a margin well past how far OCCT's triangulated areas fell from the exact ones
+# on a fill (docs/fill.md, step 6)
 AREA_SCREEN = 4.0
 
 
@@ -107,7 +106,7 @@ def smallest_face_area(shape) -> float:
     triangulation (a fill's check meshes first) are screened by OCCT's triangulated areas:
     only those under AREA_SCREEN times the least exact area found so far are integrated,
     widened until no new face qualifies (so one badly underestimated face cannot hide the
-    smallest); on the 5,303 faces of a D 10 cylinder fill 0.1 s instead of 2.8 s."""
+    smallest): a fill's thousands of faces are not each integrated (docs/fill.md, step 6)."""
     fs = list(faces(shape))
     if not fs:
         return float("inf")
@@ -180,7 +179,7 @@ def level_set_distance(surface: Surface, cell_size: float, levels: list[float], 
     check must not share code with what it checks.
 
     Iterates until every step is below 1e-12 L (a fixed count under-reported points far from
-    the surface: 8 steps from 99 L off a sphere stop 0.01 L short). A point still moving after
+    the surface). A point still moving after
     `iterations` gets its last step's length added, so a deviation is never reported smaller
     than it was measured."""
     f0 = surface.field(points, cell_size)
@@ -226,7 +225,7 @@ def check_brep(shape, surface: Surface | None = None, cell_size: float = 1.0,
     template cell and a few copies); validity, counts, volume and tolerances are always
     taken on the whole shape.
     beside: measure the deviation in a forked child (pool.Beside) while this process checks
-    the rest: the meshing and sampling are a third of a cell's checks. Only where a fork is
+    the rest, so the meshing and sampling run beside the other checks. Only where a fork is
     safe (no OCCT thread pool started in this process: occtools.may_have_occt_threads)."""
     measured = shape if sample is None else sample
     measures_deviation = surface is not None and bool(levels)

@@ -33,8 +33,8 @@ if TYPE_CHECKING:
     import trimesh
 
 # A mesh body goes to a B-rep fill (STEP output) only up to this many triangles: each becomes
-# a planar face that the booleans cut (a sphere of 1,280 triangles in 2 mm gyroid cells: 49 s of
-# booleans, 89 s in all); more is STL output's work.
+# a planar face that the booleans cut, so their time grows with the triangles (docs/fill.md has
+# a sphere's); more is STL output's work.
 MAX_MESH_TRIANGLES_FOR_BREP = 2000
 
 Distance = Callable[[np.ndarray], np.ndarray]  # points (..., 3) -> signed distance (...), < 0 inside
@@ -142,7 +142,7 @@ def _solid(shape: TopoDS_Shape, what: str) -> TopoDS_Shape:
 def offset_inward(shape: TopoDS_Shape, t: float, tolerance: float) -> TopoDS_Shape:
     """OCCT's offset of a solid's faces by -t (sharp edges kept by intersection), checked: a
     failed offset can come back as one 'solid' that is invalid or nearly empty (a faceted
-    sphere's gave 0.009 mm^3 of 196). Its volume must be under the body's and at least half of
+    sphere's did: docs/fill.md). Its volume must be under the body's and at least half of
     V - A t (A the body's area: the first-order volume of the inset)."""
     from OCP.BRepGProp import BRepGProp
     from OCP.GProp import GProp_GProps

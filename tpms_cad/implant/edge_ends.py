@@ -4,11 +4,10 @@ A STEP edge is two vertex points and its curves, with no parameter range: a read
 each curve starts and ends from the vertices. OCCT's booleans leave edges whose 3-D curve and
 pcurves run past, or stop short of, their vertices by up to the vertex tolerance (the cut meets
 the lattice's tolerant seams), and OCCT's reader closed those gaps its own way: the re-read
-volume of a filled cylinder moved by 1.2e-5, and by as much again at every further write and
-read. Pinning each such curve's ends (the 3-D curve's on the vertex, a pcurve's on the
-vertex's projection onto its face, which the lattice's own edges already satisfy) leaves the
-reader nothing to choose, and the volume comes back to 1e-10. Tolerances grow to cover the
-moved ends.
+volume moved, and again at every further write and read. Pinning each such curve's ends (the
+3-D curve's on the vertex, a pcurve's on the vertex's projection onto its face, which the
+lattice's own edges already satisfy) leaves the reader nothing to choose, and the volume comes
+back (docs/fill.md, step 5, has the volumes). Tolerances grow to cover the moved ends.
 """
 
 from __future__ import annotations
@@ -84,8 +83,8 @@ def _distinct(face_list, cache: dict[int, list[_Face]]) -> list[_Face]:
     """The distinct faces of an edge (a seam's face is listed twice), each made once.
 
     Keyed by the shape's own hash (TShape and location, not orientation): hash(face.TShape())
-    of OCP's handle took two values over the tube's 3,640 faces, so every search ran through
-    half of them."""
+    of OCP's handle takes next to no distinct values, so a search keyed by it ran through most
+    of the faces."""
     out: list[_Face] = []
     for face in face_list:
         bucket = cache.setdefault(hash(face), [])
@@ -132,10 +131,9 @@ def _as_bspline(curve, first: float, last: float):
     """A line (3-D or 2-D, or either trimmed) on [first, last] as the B-spline of degree 1 it
     is, so that its ends can be pinned; None for any other curve. The booleans make lines
     where a lattice face meets a body's planar face, and leave their ends off the vertices
-    like any other curve's: on the STL sphere's fill, 18 line ends up to 4.8e-4 mm off. OCCT's
-    reader then re-projected the line onto the lattice face, and the new pcurve opened the
-    face's loop in (u, v) by 1.3e-4: five faces' areas moved by 3e-4 and the solid's
-    re-read volume by 1.4e-6."""
+    like any other curve's. OCCT's reader then re-projected such a line onto the lattice face,
+    and the new pcurve opened the face's loop in (u, v), moving the faces' areas and the
+    solid's re-read volume (docs/fill.md, step 5)."""
     basis = curve.BasisCurve() if hasattr(curve, "BasisCurve") else curve
     if isinstance(basis, Geom_Line):
         return GeomConvert.CurveToBSplineCurve_s(Geom_TrimmedCurve(curve, first, last))
@@ -195,7 +193,7 @@ def _projection(face: _Face, near: gp_Pnt2d, point, tolerance: float) -> gp_Pnt2
     it lies farther off than the vertex's tolerance, or farther from near in (u, v) than a few
     tolerances span (at a pole or an apex u is arbitrary, and a jump would open the wire).
     An end already within GAP of point is its own target: no projection (most ends are, and
-    the projections took 3.7 s of the tube's 6 s)."""
+    projecting them was most of the pinning's time)."""
     if face.surface.Value(near.X(), near.Y()).Distance(point) <= GAP:
         return near
     uv = face.projector.NextValueOfUV(near, point, GAP, -1.0)
@@ -207,7 +205,7 @@ def _projection(face: _Face, near: gp_Pnt2d, point, tolerance: float) -> gp_Pnt2
         v += round((near.Y() - v) / surface.VPeriod()) * surface.VPeriod()
     if surface.Value(u, v).Distance(point) > tolerance:
         return None
-    reach = 10 * tolerance  # UResolution is the bound at the surface's fastest point: measured 3x short on a chart
+    reach = 10 * tolerance  # wide: UResolution is the bound at the surface's fastest point, short on a chart
     if abs(u - near.X()) > face.adaptor.UResolution(reach) or abs(v - near.Y()) > face.adaptor.VResolution(reach):
         return None
     return gp_Pnt2d(u, v)

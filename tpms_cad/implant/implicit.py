@@ -216,7 +216,7 @@ def _onto_levels(verts: np.ndarray, d_body: np.ndarray, spec, corner: np.ndarray
                  h: float) -> np.ndarray:
     """Vertices on the lattice's surface moved onto the exact level surfaces (as mesh.capped
     does for boxes): linear interpolation leaves them up to a fraction of a voxel off a thin
-    sheet, which biased the volume by -1.5 % at 48 samples per cell. A vertex is the
+    sheet, which biased the volume low (docs/fill.md, STL). A vertex is the
     lattice's where the network's field, not the body's or the skin's, decides phi = 0.
     (verts and corner in grid coordinates: mm from the first sample.)"""
     L, surface = spec.cell_size, spec.surface

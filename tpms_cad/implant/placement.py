@@ -4,15 +4,14 @@ widest angles, clear of near-tangent box planes.
 
 Where the surface the lattice is cut by (the body's, or with a skin its inside's) crosses a
 level surface at a small angle, the cut leaves a thin wedge of material; where it just misses
-one, a thin lens. gmsh can only fill those with slivers: the diamond tube placed with its cut
-3.9 degrees from a sheet (and 9e-6 mm from touching another) meshed with 299 tets below SICN 0.1.
-`tangency_angle` measures that on samples of the cut surface, numpy only, so a few dozen
-placements cost about a second.
+one, a thin lens. gmsh can only fill those with slivers (docs/fill.md has the diamond tube
+that showed it). `tangency_angle` measures that on samples of the cut surface, numpy only, so
+scoring a few dozen placements is cheap.
 
 A second, older lesson: a face extreme of the cut surface (where a plane normal to an axis
-touches it) near one of the lattice's box planes made OCCT lose the whole lattice (the tube's
-inside 0.025 mm, 0.008 cell, from one); on a plane (a body flush with the cells) and 0.03 cell
-off it did not. So placements with such an extreme are taken only when no other is left.
+touches it) near one of the lattice's box planes made OCCT lose the whole lattice; on a plane
+(a body flush with the cells) or PLANE_CLEARANCE off it, it did not (docs/fill.md has the
+distances). So placements with such an extreme are taken only when no other is left.
 """
 
 from __future__ import annotations

@@ -2,9 +2,8 @@
 
 Why: OCCT's BRepAlgoAPI_Common / Cut intersect every lattice face whose box meets a box of the
 region's faces (round a cylinder that is every face inside the cylinder's box) and then
-classify every face against the solids. On the benchmark's gyroid cylinder (10,702 lattice
-faces) the intersection took 46 s and the building 15 s; the faces near the cylinder's surface
-alone took 35 s in all (docs/fill.md).
+classify every face against the solids, though only the faces near the region's surface can
+be cut (docs/fill.md has the times).
 
 How: a face whose bounding box lies wholly on one side of the region's surface is kept or
 dropped whole. The region's signed distance is exact (1-Lipschitz), so a box lies on one side
@@ -166,7 +165,7 @@ def split_boolean(lattice: TopoDS_Shape, region: TopoDS_Shape, region_distance: 
     if gf.HasErrors():
         return "OCCT's General Fuse failed"
 
-    images = gf.Images()  # a face split or rebuilt -> its pieces (7x faster than asking Modified per face)
+    images = gf.Images()  # a face split or rebuilt -> its pieces (one map, not a Modified query per face)
 
     def pieces(face) -> list:
         return list(images.Find(face)) if images.IsBound(face) else [face]

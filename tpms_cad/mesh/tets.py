@@ -36,9 +36,8 @@ GMSH_TET = {1: 4, 2: 11}  # gmsh element type per order: 4-node and 10-node tetr
 # fields, MeshSizeMin unchanged), up to REFINE_ROUNDS times; only when they are at most
 # REFINE_MAX_SHARE of the tets (a faceted file's many flat tets are the file's, not the mesh's).
 # Round k (from 0) meshes size / REFINE_FACTOR^(k+1) within REFINE_RADIUS x size of each poor
-# tet: one that survives a round gets a finer ball, not the same size again. Measured with
-# tpms-cad mesh on the benchmark's fills: see docs/fill.md (the diamond tube with skin: 130
-# poor tets, then 25, then none; balls of size / 3 in every round left 24 after three).
+# tet: one that survives a round gets a finer ball, not the same size again (balls of one
+# size in every round left poor tets on the benchmark's fills: docs/fill.md).
 REFINE_ROUNDS = 3
 REFINE_FACTOR = 3.0
 REFINE_RADIUS = 1.5
@@ -220,8 +219,8 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
     header's design parameters (no paths) and, given a load, the compression test of io/deck.py.
     straighten (order 2): if the curved quadratic tets fail the SICN bar, put every mid-edge node
     on its straight edge instead (the linear mesh's quality, a polyhedral boundary), noted in the
-    result, rather than refuse: gmsh's curving flattens a few tets on thin sheets (2x2x2 gyroid
-    0.5: 7 tets below 0.1; diamond 0.5 inverted) whose linear mesh passes (SICN >= 0.18)."""
+    result, rather than refuse: gmsh's curving flattens or inverts a few tets on thin sheets
+    whose linear mesh passes (docs/fea.md)."""
     progress = progress or Progress.quiet()
     out = Path(output)
     if out.suffix.lower() not in SUFFIXES["mesh"]:
@@ -264,8 +263,8 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         gmsh.option.setNumber("Mesh.MeshSizeMax", size)
         gmsh.option.setNumber("Mesh.MeshSizeMin", size / 20)
         gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", curvature)
-        # gmsh's own optimiser leaves a few flat tets (SICN 0.07 on a 2x2x2 diamond) where the
-        # cells' cut curves meet; Netgen's optimiser lifts the worst to 0.24 for ~10 % more time.
+        # gmsh's own optimiser leaves a few flat tets where the cells' cut curves meet; Netgen's
+        # optimiser lifts them well above the bar for a little more time (docs/fea.md, the set-up).
         gmsh.option.setNumber("Mesh.OptimizeNetgen", 1)
         gmsh.option.setNumber("Mesh.ElementOrder", 1)
         t1 = time.perf_counter()
