@@ -2,8 +2,8 @@
 with its estimate and the limit (not killed, or swapping, an hour later).
 
 The coefficients are measured peaks over the benchmark cases in docs/memory.md (maximum
-resident set; for unitcell and lattice, which fork, the summed PSS of run_measured); each
-estimate is within 2x of the measured peak there.
+resident set; for unitcell and lattice, which fork, the summed PSS of run_measured), which
+compares every estimate with its measured peak.
 """
 
 from __future__ import annotations
@@ -26,10 +26,9 @@ GMSH_BASE_BYTES = 385e6  # gmsh and OCC loaded, the STEP imported
 GMSH_BYTES_PER_TET = 0.8e3  # gmsh's tets with their nodes, qualities, the written file
 GMSH_BYTES_PER_TRIANGLE = 1e3  # the surface mesh the volume is grown from
 TETS_PER_TRIANGLE = 2.5  # thin sheets: the volume mesh is a few layers under the surface mesh
-FEA_BASE_BYTES = 700e6  # Python, OCC, gmsh, scikit-fem loaded: a 1-cell P2 solve (48k unknowns) peaked at 1.12 GB
-# assembly (COO triplets, then CSR), the AMG hierarchy, von Mises; fitted on P2 runs of 48k-1.19M unknowns
-# (docs/memory.md); P1 measured 7.0, 8.1, 8.2 kB per unknown at 176k, 406k, 779k unknowns
-# (docs/fea_repetitions.md, N = 3-5), so 10 kB keeps it on the safe side there too
+FEA_BASE_BYTES = 700e6  # Python, OCC, gmsh, scikit-fem loaded
+# assembly (COO triplets, then CSR), the AMG hierarchy, von Mises; fitted on whole P2 commands, and
+# above what P1 commands measured too, so one coefficient serves both orders (docs/memory.md)
 FEA_BYTES_PER_DOF = {2: 10e3, 1: 10e3}
 LIMIT_ENV = "TPMS_CAD_MEMORY_LIMIT"  # bytes; overrides the memory available
 
@@ -148,10 +147,9 @@ def run_measured(argv: list[str], interval: float = 0.5, timeout: float | None =
     STEP file is made beside the checks, the fits on every core); forked processes share
     pages, which PSS counts once in all, where adding their resident sets would count them
     twice and the largest one alone misses the others. What the estimates here are checked
-    against. Reading smaps_rollup walks the process's page tables: sampled every 0.05 s it
-    slowed a 4x4x4 gyroid command by 13 %, every 0.5 s by nothing measurable, and the two peaks
-    agreed within 1 % (0.2 s too). Where /proc has no smaps_rollup (not Linux), ru_maxrss of the
-    largest process."""
+    against. Reading smaps_rollup walks the process's page tables, so sampling it often slows
+    the command it measures (docs/memory.md has what the interval costs and misses). Where
+    /proc has no smaps_rollup (not Linux), ru_maxrss of the largest process."""
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
     peak = 0
     done = threading.Event()
