@@ -173,8 +173,9 @@ def volume(shape, eps: float | None = None) -> float:
     """Volume; eps asks for adaptive integration to that relative error (slow on lattices).
 
     The default Gauss rule gives identical numbers for identical geometry, which is what a
-    re-read comparison needs, and is well within the volume-fraction gate on the lean fits
-    (docs/brep.md: its error against adaptive integration, and what that costs)."""
+    re-read comparison needs. Since the lean fits (few knots, so few Gauss points) it reads a
+    little low, far inside the volume fraction's gate, where adaptive integration would cost
+    several times the time (docs/brep.md has both)."""
     props = GProp_GProps()
     if eps is None:
         BRepGProp.VolumeProperties_s(shape, props)
@@ -186,8 +187,8 @@ def volume(shape, eps: float | None = None) -> float:
 def face_area(face, eps: float = 1e-3) -> float:
     """Area to a relative error of about eps (adaptive integration).
 
-    The sliver check and the report need a few digits, and adaptive integration to 1e-3 gets
-    them faster than OCCT's fixed Gauss rule (docs/brep.md)."""
+    The sliver check and the report need a few digits: eps = 1e-3 gives them, and on our
+    cells' faces faster than OCCT's fixed Gauss rule (docs/brep.md)."""
     props = GProp_GProps()
     BRepGProp.SurfaceProperties_s(face, props, eps, True)
     return props.Mass()

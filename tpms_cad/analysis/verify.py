@@ -69,7 +69,8 @@ def free_edge_count(shape) -> int:
 
 
 # faces whose triangulated area is below this many times the least exact one found are
-# integrated (triangulated areas were within -11 % / +2 % of the exact ones on a D 10 cylinder fill)
+# integrated: a margin well past how far OCCT's triangulated areas fell from the exact ones
+# on a fill (docs/fill.md, step 6)
 AREA_SCREEN = 4.0
 
 
@@ -78,7 +79,7 @@ def smallest_face_area(shape) -> float:
     triangulation (a fill's check meshes first) are screened by OCCT's triangulated areas:
     only those under AREA_SCREEN times the least exact area found so far are integrated,
     widened until no new face qualifies (so one badly underestimated face cannot hide the
-    smallest); on the 5,303 faces of a D 10 cylinder fill 0.1 s instead of 2.8 s."""
+    smallest): a fill's thousands of faces are not each integrated (docs/fill.md, step 6)."""
     fs = list(faces(shape))
     if not fs:
         return float("inf")
@@ -149,7 +150,7 @@ def level_set_distance(boundaries: list[Boundary], points: np.ndarray, iteration
     check must not share code with what it checks.
 
     Iterates until every step is below 1e-12 L (a fixed count under-reported points far from
-    the surface: 8 steps from 99 L off a sphere stop 0.01 L short). A point still moving after
+    the surface). A point still moving after
     `iterations` gets its last step's length added, so a deviation is never reported smaller
     than it was measured."""
     field, cell_size = field_of(boundaries), field_of(boundaries).length
@@ -196,7 +197,7 @@ def check_brep(shape, boundaries: list[Boundary] | None = None, caps: Planes | N
     template cell and a few copies); validity, counts, volume and tolerances are always
     taken on the whole shape.
     beside: measure the deviation in a forked child (parallel.Beside) while this process checks
-    the rest: the meshing and sampling are a third of a cell's checks. Only where a fork is
+    the rest, so the meshing and sampling run beside the other checks. Only where a fork is
     safe (no OCCT thread pool started in this process: occtools.may_have_occt_threads)."""
     measured = shape if sample is None else sample
     measures_deviation = bool(boundaries)
