@@ -106,3 +106,19 @@ def test_no_module_is_over_400_lines():
     long = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py")
             if p.name != "surface_code.py" and (n := len(p.read_text(encoding="utf-8").splitlines())) > 400}
     assert long == {}
+
+
+def test_every_public_function_says_its_arguments_returns_and_raises():
+    import inspect
+
+    import tpms_cad
+
+    lacking = {}
+    for name in tpms_cad.__all__:
+        obj = getattr(tpms_cad, name)
+        if inspect.isfunction(obj):
+            doc = inspect.getdoc(obj) or ""
+            missing = [part for part in ("Args:", "Returns:", "Raises:") if part not in doc]
+            if missing:
+                lacking[name] = missing
+    assert lacking == {}

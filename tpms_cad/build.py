@@ -33,16 +33,16 @@ if TYPE_CHECKING:  # OCC and the B-rep modules load in build_brep: `tpms-cad stl
 # each level curve CURVE_SHARE (by the fits' own estimates); an edge's tolerance covers the
 # measured gap between its curve and its faces. The independent check then decides: when it
 # finds a face farther than DEVIATION_SHARE of the tolerance (the fit's probes missed a peak),
-# or the fewest poles bias the volume fraction by more than FIT_FRACTION_ERROR (4x4 patches at
-# 1e-2 L), the shares are cut and the cell is fitted again.
+# or the fewest poles bias the volume fraction by more than FIT_FRACTION_ERROR (at loose
+# tolerances: docs/brep.md), the shares are cut and the cell is fitted again.
 SURFACE_SHARE = 0.4
 CURVE_SHARE = 0.2
 DEVIATION_SHARE = 0.5  # what the independent check may find, as a share of the tolerance
 FIT_FRACTION_ERROR = 5e-4
 # The first fit's own estimate of the volume fraction's bias (TemplateFit.volume_bias), times
 # this, decides whether it is fitted once more before any B-rep is made: where the checked bias
-# passed the gate (the G and D 0.7 cells at 1e-2 and 3e-3 L) it was 2.1-2.9x the estimate, of
-# the same sign (docs/brep.md has the table). A bias the estimate misses is caught by the check
+# passed the gate the estimate had its sign but only part of its size (docs/brep.md has the
+# table). A bias the estimate misses is caught by the check
 # after the assembly, which has a refit left for it.
 BIAS_MARGIN = 2.5
 MAX_FITS = 3  # of a cell, the refits included
@@ -63,8 +63,8 @@ def build_brep(spec: LatticeSpec, keep_fragments: bool = False, boxes: int | Non
         skeleton: the cell's skeleton already built for this spec (it may differ only in its
             cell counts: a fill plans with one), so it is not built again.
         prepare_step: make the STEP file in a forked child while the checks run, for
-            write_outputs(step=...) to take (a 2x2x2 diamond's checks took 1.5 s and its STEP
-            text 1.6 s, one after the other). Made so only without threads of OCCT's in this
+            write_outputs(step=...) to take (on a lattice the two take about as long as each
+            other: docs/brep.md). Made so only without threads of OCCT's in this
             process (a mesh or a boolean on several cores may have started them: see
             occtools.occt_threads) and with a second core; else when written.
     Returns:
@@ -87,8 +87,8 @@ def build_covering_lattice(spec: LatticeSpec, progress: Progress | None = None,
     """A fill's lattice, and the measure of its cell: fitted and checked as one cell (build_brep
     on 1x1x1: validity, free edges, volume fraction, deviation, refits), then laid out over
     spec.cells without those checks on the whole, because the fill checks the whole of what
-    it cuts from it. On the 6x6x3 gyroid cylinder the lattice's own whole checks (BRepCheck,
-    volume and edge tolerances of 10,600 faces) took 17 s of 28.
+    it cuts from it: checking the whole lattice as well was most of the lattice stage
+    (docs/fill.md, step 2).
 
     skeleton: as in build_brep (the fill plan's). Returns (the lattice's OCC shape, the
     cell's BrepResult). The cell's checks cover the charts every cell repeats; the lattice's
@@ -136,8 +136,7 @@ def _first_fit(spec: LatticeSpec, boxes: int | None, progress: Progress,
     if abs(predicted) > FIT_FRACTION_ERROR:
         # a loose tolerance whose fewest poles bias the volume fraction past the gate, fitted
         # again before the assembly and checks that a refit after them costs. That bias does not
-        # fall with the shares until the fewest poles rise (the diamond cell at 1e-2 L: the same
-        # at 0.36 of them), so the fit goes no looser than the default tolerance, where every
+        # fall with the shares until the fewest poles rise (docs/brep.md), so the fit goes no looser than the default tolerance, where every
         # cell of the grid keeps the gate at its first fit.
         share = min(_cut_share(1.0, predicted), DEFAULT_TOLERANCE * spec.cell_size / spec.tolerance)
         fit = _fit_at(sk, spec, share, progress)
@@ -181,8 +180,8 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
     try:
         if "OCP" not in sys.modules:
             # a command's first build: the skeleton and its first fit (no OCC in either) are
-            # made in a forked child, its fits on every core, while this process imports OCP,
-            # about a second of dynamic linking
+            # made in a forked child, its fits on every core, while this process imports OCP
+            # (dynamic linking the child need not wait for)
             def beside() -> tuple[CellSkeleton, TemplateFit, dict[str, float]]:
                 sk, fit, seconds = _first_fit(spec, boxes, progress, skeleton)
                 return _detached(sk), fit, seconds

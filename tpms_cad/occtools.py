@@ -51,8 +51,8 @@ def edge_face_map(shape: TopoDS_Shape) -> EdgeFaceMap:
 
 def faces_of_edge(amap: EdgeFaceMap, i: int) -> list[TopoDS_Shape]:
     """The faces of edge_face_map's i-th edge. Read by First / Last when there are at most two
-    (every edge of a manifold solid): iterating OCP's List_TopoDS_Shape in Python costs about
-    0.3 ms per list, 3.3 s over the diamond tube's 10,393 edges."""
+    (every edge of a manifold solid): iterating OCP's List_TopoDS_Shape in Python is slow,
+    and a fill has thousands of edges (docs/fill.md, step 6)."""
     found = amap.FindFromIndex(i)
     size = found.Size()
     if size > 2:
@@ -118,8 +118,8 @@ def may_have_occt_threads() -> bool:
 def mesh_faces(shape: TopoDS_Shape, deflection: float, angle: float) -> None:
     """BRepMesh every face of shape (linear deflection, angular in radians), on OCCT's threads
     (all cores) where occt_threads() allows. Each face is meshed on its own: the nodes and
-    triangles came out the same on a diamond cell (tests/test_verify.py) and on the D 10 mm
-    gyroid cylinder's fill (188,996 nodes), which meshed in 2.8 s against 3.6 s."""
+    triangles come out the same as on one thread (tests/test_verify.py), faster on a fill
+    (docs/fill.md, step 6)."""
     BRepMesh_IncrementalMesh(shape, deflection, False, angle, occt_threads())
 
 
@@ -164,8 +164,8 @@ def triangles(tri) -> np.ndarray:
 
 def max_tolerance(shape, kind) -> float:
     """The largest tolerance of the shape's edges (kind TopAbs_EDGE) or vertices: OCCT's own
-    loop (ShapeAnalysis_ShapeTolerance, mode 1 = max), 30-50x faster than one from Python
-    (2.1 s on a 6x6x3 gyroid lattice); 0 for a shape without them."""
+    loop (ShapeAnalysis_ShapeTolerance, mode 1 = max), much faster than a Python loop over a
+    lattice's edges (docs/brep.md); 0 for a shape without them."""
     return float(ShapeAnalysis_ShapeTolerance().Tolerance(shape, 1, kind))
 
 

@@ -86,7 +86,7 @@ def _write_outputs(result: BrepResult | StlResult, *, step: str | os.PathLike | 
             out["output"] = str(stl)
         if preview is not None:
             progress.step(f"rendering {preview}")
-            from .io.preview import render_png, shape_mesh  # here: trimesh costs a STEP-only command 0.3 s
+            from .io.preview import render_png, shape_mesh  # here: a STEP-only command never needs trimesh
 
             if is_brep:
 

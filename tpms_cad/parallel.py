@@ -8,8 +8,8 @@ fitted coefficients come back. Results are returned in item order and do not dep
 the items were split, so the geometry is the same with 1 or N workers.
 
 `Beside` runs one task in a forked child while this process does something else: the
-skeleton and its first fit, which need no OCC, beside a command's import of OCP (a second
-of dynamic linking; the child forks fit workers of its own), the STEP text beside the
+skeleton and its first fit, which need no OCC, beside a command's import of OCP (mostly
+dynamic linking; the child forks fit workers of its own), the STEP text beside the
 checks (build._build_brep) and the deviation's meshing and sampling beside the other checks
 (verify.check_brep).
 
@@ -57,11 +57,11 @@ def one_blas_thread() -> Iterator[None]:
     """BLAS on one thread while a B-rep is built (forked workers inherit it).
 
     A cell's fits are thousands of least-squares solves on matrices of a few dozen rows;
-    OpenBLAS waking its threads for each costs more than it computes. Measured on 2 cores,
-    the I-WP cell's fits: 2.4 s -> 1.8 s in one process, 3.0 s -> 1.3 s on two workers.
+    OpenBLAS waking its threads for each costs more than it computes (docs/brep.md).
     threadpoolctl limits only the libraries loaded when it starts, and scipy.linalg brings an
     OpenBLAS of its own: loaded later (a command's first build), the Cholesky solves ran on
-    every core in each worker (the diamond cell at 1e-5 L: 8-24 s a command, 5 s after)."""
+    every core in each worker, so the fine-tolerance fits were slower than on one thread
+    (docs/brep.md)."""
     from threadpoolctl import threadpool_limits
 
     importlib.import_module("scipy.linalg")  # scipy's own OpenBLAS, loaded now so that the limit covers it
@@ -89,7 +89,7 @@ def _first_to_go() -> None:
     """Ask the kernel's out-of-memory killer to take this process first (Linux oom_score_adj):
     a Beside child that is killed leaves its parent to do the work itself (Beside.result),
     where the parent, killed first, would end the command. A lattice's STEP file made beside
-    the checks adds a second process's memory at the peak (6x6x6 I-WP: 5.9 GB in all)."""
+    the checks adds a second process's memory at the peak (docs/memory.md)."""
     try:
         with open("/proc/self/oom_score_adj", "w") as fh:
             fh.write("1000")

@@ -91,7 +91,8 @@ class BrepResult:
     @property
     def shape(self) -> Solid | Compound:
         """The body as a build123d Solid (or Compound of solids), to keep modelling with.
-        Imported here: build123d adds ~2 s to a command that only writes files."""
+        Imported here: build123d is slow to import, and a command that only writes files never
+        needs it."""
         from build123d import Compound, Solid
 
         if self.check.solids == 1:
@@ -106,8 +107,8 @@ class BrepResult:
     def failures(self) -> list[str]:
         """What failed the product's own checks (empty when the body is good). The volume
         fraction counts the corner fragments that were dropped (reported on their own), as the
-        fit does: at gyroid porosity 0.4 they are 0.0014 of the box, and a cell whose surfaces
-        were right failed for having dropped them."""
+        fit does: at low porosity they are large enough that a cell whose surfaces were right
+        failed for having dropped them (docs/brep.md)."""
         from .analysis.verify import judge
 
         s = self.spec

@@ -195,6 +195,8 @@ def morphology(spec: LatticeSpec, lines: int = 128, voxels: int = 64) -> Morphol
         voxels: voxels per cell edge for the pore and wall maps (refined for thin sheets).
     Returns:
         Morphology, with as_dict() for reports and the biomedical verdict for the cell size.
+    Raises:
+        Nothing of its own: spec was checked by make_spec.
     """
     s = spec.surface
     scale = spec.cell_size / TWO_PI  # phase -> mm

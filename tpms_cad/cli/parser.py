@@ -13,6 +13,16 @@ from .options import Parser, add_common, add_spec_arguments
 from .solve import cmd_fea
 
 
+
+def add_body_outputs(p, output: str, preview: str, force: str) -> None:
+    """The outputs of a command that builds a body: the file, its report, mesh and preview."""
+    p.add_argument("--report", help="write the measurements as JSON")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--force", action="store_true", help=force)
+    p.add_argument("-o", "--output", required=True, help=output)
+    p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
+    p.add_argument("--preview", help=preview)
+
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="tpms-cad", description="TPMS lattices as solid CAD (STEP) and watertight STL. "
                      "Lengths are in millimetres.")
@@ -50,13 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
                            help="fuse solid plates T mm thick onto the bottom and top faces (the compression "
                            "set-up; the mesh's bottom/top sets are their outer faces); 10 x tolerance to 100 x "
                            "cell size (default 0: none)")
-        p.add_argument("--report", help="write the measurements as JSON")
-        p.add_argument("--json", action="store_true", help="print the report as JSON")
-        p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file); "
-                       "run even if the memory estimate exceeds the memory available")
-        p.add_argument("-o", "--output", required=True, help="output .step file")
-        p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
-        p.add_argument("--preview", help="also write a shaded PNG render of the B-rep")
+        add_body_outputs(p, output="output .step file", preview="also write a shaded PNG render of the B-rep",
+                         force="write even if the checks fail (flagged in the file); run even if the memory "
+                         "estimate exceeds the memory available")
         add_common(p)
         p.set_defaults(func=cmd_brep)
 
@@ -69,13 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_spec_arguments(p)
     p.add_argument("--tolerance", type=float, default=None,
                    help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
-    p.add_argument("--report", help="write the measurements as JSON")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--force", action="store_true", help="write even if the checks fail (flagged in the file)")
-    p.add_argument("-o", "--output", required=True,
-                   help="output .step (B-rep, booleans) or .stl (from the implicit field, for printing)")
-    p.add_argument("--mesh", help="also tet-mesh the written STEP with gmsh: out.inp, out.msh or out.vtu")
-    p.add_argument("--preview", help="also write a shaded PNG render")
+    add_body_outputs(p, output="output .step (B-rep, booleans) or .stl (from the implicit field, for printing)",
+                     preview="also write a shaded PNG render", force="write even if the checks fail (flagged in the file)")
     add_common(p)
     p.set_defaults(func=cmd_fill)
 

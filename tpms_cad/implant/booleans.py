@@ -86,8 +86,8 @@ def _hollowed(body: Body, voided_volume: float, pores, region, t: float, fuzzy: 
     """body − pores, the pores lying in the skin's inset (region), t inside the body.
 
     No face of one meets the other, so the result is the body's shells with each pore's shell
-    added, reversed, as a void: OCCT's cut gives the same solid, in 8.1 s on the diamond tube
-    (3,500 faces) against 0.9 s. The cut is still the route when a pore is not one shell (an
+    added, reversed, as a void: OCCT's cut gives the same solid, far more slowly
+    (docs/fill.md, step 3). The cut is still the route when a pore is not one shell (an
     island of material inside it), the inset comes closer to the body than half the skin, or
     the voids' volume does not add up: voided_volume, the body's less the pores' (both known)."""
     progress.step("hollowing the body by the pores")
@@ -101,8 +101,8 @@ def _hollowed(body: Body, voided_volume: float, pores, region, t: float, fuzzy: 
         if maker.IsDone():
             solid = maker.Solid()
             # OrientClosedSolid only looks from infinity: a void the wrong way round would add
-            # its volume, so the volume must be the body's less the pores' (to 1e-6: the
-            # integration of the same faces in another solid differs by 3e-9 on the cylinder)
+            # its volume, so the volume must be the body's less the pores' (to 1e-6, far above
+            # what integrating the same faces in another solid differs by: docs/fill.md)
             if BRepLib.OrientClosedSolid_s(solid) and abs(volume(solid) - voided_volume) <= 1e-6 * voided_volume:
                 return solid
     return cut(body.shape, pores, "hollowing the body by the pores", fuzzy)

@@ -66,9 +66,8 @@ def _placements(plan: FillPlan):
 def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = False) -> FillResult:
     """The lattice B-rep, moved and cut to the body (hollowing it with a skin), measured.
 
-    OCCT's booleans sometimes lose the lattice (a cylinder of radius 5.6 mm round a diamond
-    lattice of 3 mm cells: an empty common, and an empty cut, whatever the fuzzy value or
-    seam), so each result's lattice share is compared with the target first; one off by more
+    OCCT's booleans sometimes lose the lattice (an empty common, and an empty cut, whatever
+    the fuzzy value or seam: docs/fill.md), so each result's lattice share is compared with the target first; one off by more
     than FILL_FRACTION_ERROR is tried again with the lattice shifted (default origin only),
     and the shift is reported."""
     progress = progress or Progress.quiet()
@@ -124,7 +123,7 @@ def build_fill(plan: FillPlan, progress: Progress | None = None, force: bool = F
     if not pieces:
         raise ValidationError("OCCT's boolean left no solid while hollowing the body by the pores")
     # the largest piece is kept; a single one needs no volume here (measure() takes it), and
-    # on the tube each integral is 2-3 s
+    # a volume integral is slow on a fill's faces
     if not t and part_volumes is not None:
         volumes = part_volumes
     else:

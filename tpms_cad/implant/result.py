@@ -43,11 +43,10 @@ class FillResult(BrepResult):
     def failures(self) -> list[str]:
         """A lattice's acceptance rules (verify.judge: validity, free edges, deviation, edge
         tolerance), with the volume fraction taken inside the skin's inside (the body without a
-        skin) and allowed FILL_FRACTION_ERROR: a finite body's cut moves it a little (0.002 on a
-        cylinder D 4 mm), a boolean that lost a piece (14 % in the first trial) a lot. Plus: one
-        solid, and every cut face on the body's surface. Not the sliver rule: where the body's
-        surface just clips a sheet the cut leaves a face below tolerance^2 (5e-6 mm^2 on the
-        diamond tube), which is the body's shape there, not a fault; smallest_face_area reports it."""
+        skin) and allowed FILL_FRACTION_ERROR: a finite body's cut moves it a little, a boolean
+        that lost a piece a lot (docs/fill.md). Plus: one solid, and every cut face on the body's
+        surface. Not the sliver rule: where the body's surface just clips a sheet the cut leaves
+        a face below tolerance^2, which is the body's shape there, not a fault; smallest_face_area reports it."""
         core = self.body_volume - self.skin_volume
         out = judge(self.check, self.spec.tolerance, core, self.spec.volume_fraction, FILL_FRACTION_ERROR,
                     extra_volume=self.skin_volume, slivers=False)

@@ -211,16 +211,32 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
              load: "Compression | None" = None, straighten: bool = False) -> VolumeMesh:
     """Mesh a STEP solid with tetrahedra and write .msh / .inp / .vtu (atomically).
 
-    size defaults to 0.1 x cell_size (from the argument, else the smaller of the box's x and y
-    extent); curvature > 0 also refines where the faces bend (that many elements per 2 pi of
-    curvature radius), which keeps thin, curved sheets' volume. Raises ValidationError, writing nothing, if an element is inverted or the worst
-    SICN is below min_sicn, unless force; an InputError before meshing if the estimated
-    memory exceeds what is available, unless memory_force. An .inp gets a *HEADING with the STEP
-    header's design parameters (no paths) and, given a load, the compression test of io/deck.py.
-    straighten (order 2): if the curved quadratic tets fail the SICN bar, put every mid-edge node
-    on its straight edge instead (the linear mesh's quality, a polyhedral boundary), noted in the
-    result, rather than refuse: gmsh's curving flattens or inverts a few tets on thin sheets
-    whose linear mesh passes (docs/fea.md)."""
+    Args:
+        step_path: the STEP solid to mesh.
+        output: the mesh file; its suffix picks the format (.msh, .inp, .vtu).
+        size: target element size in mm; default 0.1 x cell_size (from the argument, else the
+            smaller of the box's x and y extent).
+        order: 1 (linear) or 2 (quadratic tets).
+        cell_size: the lattice's cell in mm, for the default size.
+        curvature: > 0 also refines where the faces bend (that many elements per 2 pi of
+            curvature radius), which keeps thin, curved sheets' volume; 0 off.
+        min_sicn: the worst element quality (SICN) accepted.
+        force: write a mesh that fails the quality bar.
+        memory_force: mesh past the memory estimate.
+        load: a compression test (io/deck.py) to write into an .inp.
+        straighten: (order 2) if the curved quadratic tets fail the SICN bar, put every
+            mid-edge node on its straight edge instead (the linear mesh's quality, a polyhedral
+            boundary), noted in the result, rather than refuse: gmsh's curving flattens or
+            inverts a few tets on thin sheets whose linear mesh passes (docs/fea.md).
+    Returns:
+        VolumeMesh: counts, quality and seconds (as_dict() for reports). An .inp gets a
+        *HEADING with the STEP header's design parameters (no paths).
+    Raises:
+        InputError: a bad suffix, order, size or cell size, or (unless memory_force) an
+            estimated memory above what is available, before meshing.
+        ValidationError: an inverted element or a worst SICN below min_sicn (unless force);
+            nothing is written.
+    """
     progress = progress or Progress.quiet()
     out = Path(output)
     if out.suffix.lower() not in SUFFIXES["mesh"]:
