@@ -129,7 +129,8 @@ def test_check_of_a_field_file_without_its_field_says_how(rotated_cell, tmp_path
 
     out = tmp_path / "rotated.step"
     write_outputs(rotated_cell[1], step=out)
-    with pytest.raises(InputError, match=r"made from the Python field RotatedGyroid.*check_step"):
+    with pytest.raises(InputError, match=r"made from the Python field RotatedGyroid.*check_step\(path, make_spec\("
+                       r"field=\.\.\., level=0\.4639\d*, network='sheet', cells=\[1, 1, 1\], tolerance=0\.001\)\)"):
         spec_for_file(out)
 
 
@@ -176,14 +177,83 @@ def test_a_field_and_a_type_are_not_both_given():
 
 
 def test_boundaries_point_outward():
-    """A boundary's normal points away from the material: stepping along it leaves the sheet."""
+    """Material is where every boundary's signed value is < 0, the network's own membership,
+    and a short step along a boundary's normal from a point on it leaves the material."""
     spec = make_spec(field=RotatedGyroid(), porosity=0.7)
     rng = np.random.default_rng(3)
     p = rng.uniform(0, 1, size=(4000, 3))
     f = spec.field.value(p)
+    inside = np.max([b.signed(f) for b in spec.boundaries], axis=0) < 0
+    assert np.array_equal(inside, spec.network.inside(f, spec.level) & (np.abs(np.abs(f) - spec.level) > 0))
     for b in spec.boundaries:
         near = np.abs(f - b.level) < 0.02
         q = p[near]
-        outside = q + 1e-3 * b.normal(q)
-        assert near.sum() > 20 and np.all(b.signed(spec.field.value(outside)) > b.signed(f[near]))
-    assert isinstance(spec.boundaries[0], Boundary)
+        on = q - ((f[near] - b.level) / np.sum(spec.field.gradient(q) ** 2, axis=1))[:, None] * spec.field.gradient(q)
+        n = b.normal(on)
+        assert near.sum() > 20
+        assert np.all(spec.network.inside(spec.field.value(on - 2e-3 * n), spec.level))
+        assert not np.any(spec.network.inside(spec.field.value(on + 2e-3 * n), spec.level))
+
+
+def test_a_field_surface_scales_phases_and_cell_sizes_like_the_equation():
+    """At L = 2 mm the phase view of the object (FieldSurface) and the typed equation (sympy's
+    derivatives, Surface) agree in phases and in mm at cell sizes L, 1 and 2 pi, on points
+    in the shapes the stages sample in (grids, not only rows)."""
+    from tpms_cad.field.protocol import field_surface
+    from tpms_cad.field.surfaces import custom_surface
+
+    view, typed = field_surface(RotatedGyroid(2.0)), custom_surface(ROTATED_EQUATION)
+    rng = np.random.default_rng(5)
+    X, Y, Z = rng.uniform(0, 2 * np.pi, size=(3, 4, 5))
+    assert np.allclose(view.value(X, Y, Z), typed.value(X, Y, Z), atol=1e-13)
+    assert np.allclose(view.gradient(X, Y, Z), typed.gradient(X, Y, Z), atol=1e-13)
+    assert np.allclose(view.gradient_z(X, Y, Z), typed.gradient_z(X, Y, Z), atol=1e-13)
+    assert np.allclose(view.hessian(X, Y, Z), typed.hessian(X, Y, Z), atol=1e-12)
+    f, g = view.value_and_gradient(X, Y, Z)
+    assert np.allclose(g, typed.gradient(X, Y, Z), atol=1e-13) and f.shape == (4, 5)
+    points = rng.uniform(0, 3, size=(2, 3, 3))
+    for L in (2.0, 1.0, 2 * np.pi):
+        assert np.allclose(view.field(points, L), typed.field(points, L), atol=1e-13)
+        assert np.allclose(view.field_gradient(points, L), typed.field_gradient(points, L), atol=1e-12)
+        f, g = view.field_and_gradient(points, L)
+        assert np.allclose(g, typed.field_gradient(points, L), atol=1e-12) and f.shape == (2, 3)
+
+
+def test_a_field_that_indexes_rows_works_on_grids():
+    """A field written for rows (p[:, 0]) is called with rows whatever the stage samples."""
+
+    class Rows(RotatedGyroid):
+        def value(self, p):
+            return super().value(np.stack([p[:, 0], p[:, 1], p[:, 2]], axis=1))
+
+    spec = make_spec(field=Rows(), porosity=0.7)
+    assert spec.level == pytest.approx(make_spec("gyroid", porosity=0.7).level, abs=1e-9)
+    assert spec.field.value(np.zeros((2, 2, 3))).shape == (2, 2)
+
+
+def test_the_field_periods_are_the_cell_sizes_a_spec_takes():
+    from tpms_cad import spec as spec_module
+    from tpms_cad.field import protocol
+
+    assert (protocol.MIN_PERIOD, protocol.MAX_PERIOD) == (spec_module.MIN_CELL_SIZE, spec_module.MAX_CELL_SIZE)
+
+
+def test_a_field_whose_gradient_or_symmetry_is_wrong_is_refused():
+    class PerPhase(RotatedGyroid):
+        def gradient(self, p):
+            return super().gradient(p) / self.k  # per phase, not per mm
+
+    with pytest.raises(InputError, match="gradient is not the derivative of its value per mm"):
+        make_spec(field=PerPhase(2.0), porosity=0.7)
+    swap_xy = [[0, 1, 0], [1, 0, 0], [0, 0, 1]]
+    with pytest.raises(InputError, match=r"declares a symmetry F\(R p\) = \+1 F\(p\) that does not hold"):
+        make_spec(field=RotatedGyroid(symmetries=[(swap_xy, 1)]), porosity=0.7)
+
+
+def test_a_field_spec_describes_itself_without_copying_the_field():
+    import threading
+
+    field = RotatedGyroid()
+    field.lock = threading.Lock()  # not copyable: describe() must not deep-copy the field
+    d = make_spec(field=field, porosity=0.7).describe()
+    assert d["surface"] == "field" and d["equation"] == "field:RotatedGyroid" and d["network"] == "sheet"

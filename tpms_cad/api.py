@@ -15,21 +15,24 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from .build import build_brep, build_covering_lattice, build_stl
-from .errors import ValidationError
+from .errors import InputError, ValidationError
 from .outputs import describe_title, write_outputs
+from .results import BrepResult, StlResult, printable_failures
 from .spec import make_spec
 
 if TYPE_CHECKING:
     from build123d import Compound, Solid
 
+    from .field.protocol import Field
+
 __all__ = ["unit_cell", "lattice", "fill", "build_brep", "build_stl", "build_covering_lattice", "write_outputs",
-           "describe_title"]
+           "describe_title", "BrepResult", "StlResult", "printable_failures", "InputError", "ValidationError"]
 
 
 def _build(type: str | None, cells, **kw) -> Solid | Compound:
     keep = kw.pop("keep_fragments", False)
     force = kw.pop("force", False)
-    spec = make_spec(type, cells=cells, **kw)
+    spec = make_spec(None if kw.get("field") is not None else type, cells=cells, **kw)
     result = build_brep(spec, keep_fragments=keep)
     failed = result.failures()
     if failed and not force:
@@ -38,11 +41,13 @@ def _build(type: str | None, cells, **kw) -> Solid | Compound:
 
 
 def unit_cell(type: str | None = "gyroid", *, porosity: float | None = None, level: float | None = None,
-              network: str = "sheet", cell_size: float = 1.0, tolerance: float | None = None,
-              equation: str | None = None, keep_fragments: bool = False, force: bool = False) -> Solid | Compound:
+              network: str = "sheet", cell_size: float | None = None, tolerance: float | None = None,
+              equation: str | None = None, field: Field | None = None, keep_fragments: bool = False,
+              force: bool = False) -> Solid | Compound:
     """One TPMS cell as a closed B-rep solid of B-spline faces and planar caps (mm).
 
-    Args: as make_spec (type, porosity or level, network, cell_size, tolerance, equation);
+    Args: as make_spec (type, porosity or level, network, cell_size, tolerance, equation, or
+        field: your own periodic field object in mm, which takes the type's place);
         keep_fragments as build_brep; force: return a body that failed its checks.
     Returns:
         build123d Solid (a Compound when fragments are kept).
@@ -50,13 +55,13 @@ def unit_cell(type: str | None = "gyroid", *, porosity: float | None = None, lev
         InputError: bad input. ValidationError: the body failed its checks and force is False.
     """
     return _build(type, 1, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                  tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force)
+                  tolerance=tolerance, equation=equation, field=field, keep_fragments=keep_fragments, force=force)
 
 
 def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 2, porosity: float | None = None,
-            level: float | None = None, network: str = "sheet", cell_size: float = 1.0,
-            tolerance: float | None = None, equation: str | None = None, keep_fragments: bool = False,
-            force: bool = False, plates: float = 0.0) -> Solid | Compound:
+            level: float | None = None, network: str = "sheet", cell_size: float | None = None,
+            tolerance: float | None = None, equation: str | None = None, field: Field | None = None,
+            keep_fragments: bool = False, force: bool = False, plates: float = 0.0) -> Solid | Compound:
     """An N x N x N (or NX x NY x NZ) lattice; the cell's fitted geometry is reused by translation.
 
     Args: cells, then as unit_cell; plates: thickness in mm of solid plates fused on the bottom
@@ -67,14 +72,14 @@ def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 
         InputError: bad input. ValidationError: the body failed its checks and force is False.
     """
     return _build(type, cells, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                  tolerance=tolerance, equation=equation, keep_fragments=keep_fragments, force=force,
-                  plates=plates)
+                  tolerance=tolerance, equation=equation, field=field, keep_fragments=keep_fragments,
+                  force=force, plates=plates)
 
 
 def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, level: float | None = None,
-         network: str = "sheet", cell_size: float = 1.0, tolerance: float | None = None,
-         equation: str | None = None, skin: float = 0.0, origin: tuple[float, float, float] | None = None,
-         force: bool = False) -> Solid:
+         network: str = "sheet", cell_size: float | None = None, tolerance: float | None = None,
+         equation: str | None = None, field: Field | None = None, skin: float = 0.0,
+         origin: tuple[float, float, float] | None = None, force: bool = False) -> Solid:
     """A body filled with a TPMS lattice: lattice of whole cells over the body's bounding box,
     cut to the body (OCCT booleans), with a solid skin of thickness `skin` inside its surface.
 
@@ -82,7 +87,8 @@ def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, le
         body: a build123d Solid (or any OCC solid), a STEP path, a small STL path (up to
             2000 triangles, no skin), or a built-in body (tpms_cad.implant.bodies.box /
             cylinder / tube).
-        type ... equation: the lattice, as make_spec; cell_size in mm.
+        type ... equation, field: the lattice, as make_spec (a field takes the type's place);
+            cell_size in mm (default 1, or the field's period).
         skin: wall thickness in mm inside the body's surface (0: the lattice is open at the cut).
         origin: where a cell corner sits (default: the lattice is centred on the body's box).
         force: return a body that failed its checks.
@@ -97,8 +103,9 @@ def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, le
     from .implant.bodies import from_any
     from .implant.fill import build_fill, plan_fill
 
-    plan = plan_fill(from_any(body), type, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                     tolerance=tolerance, equation=equation, skin=skin, origin=origin)
+    plan = plan_fill(from_any(body), None if field is not None else type, porosity=porosity, level=level,
+                     network=network, cell_size=cell_size, tolerance=tolerance, equation=equation, field=field,
+                     skin=skin, origin=origin)
     result = build_fill(plan, force=force)
     failed = result.failures()
     if failed and not force:

@@ -8,7 +8,6 @@ return a result (results.py) that knows its own failures and report.
 
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 import weakref
@@ -159,7 +158,6 @@ def _cut_share(share: float, fraction_error: float, over: float = 0.0) -> float:
     return share * max(0.1, min(0.7 * FIT_FRACTION_ERROR / max(abs(fraction_error), 1e-300), 0.8 / max(over, 1e-300)))
 
 
-
 def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, progress: Progress,
                 skeleton: CellSkeleton | None = None,
                 prepare_step: bool = False) -> tuple[BrepResult, CellSkeleton, TemplateFit]:
@@ -167,8 +165,9 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
 
     # imported before the child is forked, so that it starts on its work at once: this process
     # loads the same numpy, scipy and scikit-image modules for the assembly anyway
-    for module in ("cells", "template"):
-        importlib.import_module(f"{__package__}.brep.{module}")
+    from .brep import cells, template
+
+    del cells, template  # loaded now; the child and the assembly import them again
 
     t0 = time.perf_counter()
     progress.step("cutting the cell into boxes, tracing curves")
@@ -187,11 +186,10 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
                 return _detached(sk), fit, seconds
 
             pending = Beside(beside, forks=True)
-        from .analysis.verify import check_brep, volume
+        from .analysis.verify import check_brep
         from .brep.assemble import assemble_lattice, sample_faces
-        from .occtools import as_compound
         from .brep.plates import add_plates
-        from .occtools import may_have_occt_threads
+        from .occtools import as_compound, may_have_occt_threads, volume
 
         if pending is not None:
             sk, fit, times = pending.result()
@@ -256,7 +254,6 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         weakref.finalize(result, prepared.cancel)
     times["total"] = time.perf_counter() - t0
     return result, sk, fit
-
 
 
 def build_stl(spec: LatticeSpec, resolution: int = 48, optimize: bool = False, keep_fragments: bool = False,

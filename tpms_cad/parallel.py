@@ -1,5 +1,6 @@
 """Process parallelism for the whole package: a forked process pool over independent work
-items (a cell's curves and charts, a study's cases), and one task run beside this process.
+items (a cell's curves and charts, a lattice's runs), and one task run beside this process
+(the first fit beside OCP's import, the STEP text and the deviation beside the checks).
 
 A cell's chart fits (least squares, Newton heights, pcurves) are independent numpy work of a
 few milliseconds each, dominated by Python overhead, so threads do not help and processes do.

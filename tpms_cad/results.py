@@ -1,8 +1,10 @@
 """What a build hands back: the body or mesh and everything measured about it.
 
-Every result answers the same questions (the Result protocol): what failed its own checks
-(failures), what was measured (report, a dict that prints as a person reads it), and what a
-STEP header records (header_parameters, product_name). The builders (build.py, implant/)
+Every result answers the same questions (the Result protocol): what it was built from (spec),
+what failed its own checks (failures) and what was measured (report, a dict that prints as a
+person reads it); a B-rep's also what its STEP header records (header_parameters,
+product_name). The lattice's results are here, the fill's beside its code (implant/result.py:
+FillResult, a BrepResult; implant/implicit.py: FillMesh). The builders (build.py, implant/)
 make them; outputs.py writes them; the CLI prints them.
 """
 
@@ -50,7 +52,8 @@ def _plain(value) -> str:
     if isinstance(value, float):
         return f"{value:.6g}"
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_plain(v) for v in value) + "]"
+        joint = "; " if any(isinstance(v, str) for v in value) else ", "  # notes hold commas
+        return "[" + joint.join(_plain(v) for v in value) + "]"
     if isinstance(value, dict):
         return "{}"
     return "none" if value is None else str(value)
@@ -155,9 +158,10 @@ class BrepResult:
         })
 
 
-
 def product_name(spec: LatticeSpec) -> str:
-    return f"tpms {spec.surface.name} {spec.network} {spec.cells_label}"
+    """The STEP product's name: the type (a user field's own name) and the network and cells."""
+    kind = spec.surface.label if spec.surface.name == "field" else spec.surface.name
+    return f"tpms {kind} {spec.network} {spec.cells_label}"
 
 
 def header_parameters(spec: LatticeSpec) -> dict:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 
 from .errors import InputError
 from .field.connectivity import LevelRange
@@ -50,9 +50,9 @@ class LatticeSpec:
 
     @property
     def field(self) -> Field:
-        """The field in mm that every stage after the level solve reads (field/protocol.py)."""
-        if isinstance(self.surface, FieldSurface):
-            return self.surface.source
+        """The field in mm that every stage after the level solve reads (field/protocol.py):
+        the surface at the cell size, so its length is the cell size also for a user's field
+        (whose points may then come in any shape (..., 3))."""
         return SurfaceField(self.surface, self.cell_size)
 
     @property
@@ -95,7 +95,7 @@ class LatticeSpec:
 
     def describe(self) -> dict:
         """The design parameters, as recorded in reports and file headers."""
-        d = asdict(self)
+        d = {f.name: getattr(self, f.name) for f in fields(self)}  # shallow: a user's field is not copied
         d["surface"] = self.surface.name
         d["network"] = str(self.network)  # a plain string: reports print and compare as text
         d["equation"] = self.surface.expression

@@ -92,8 +92,10 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
                            lambda v: tuple(int(c) for c in v.split(",")))
     if h["surface"] == "field":
         name = h.get("equation", "field:").split(":", 1)[-1]
+        given = [f"level={h['level']}", f"network={h.get('network', 'sheet')!r}", f"cells={h.get('cells', '[1, 1, 1]')}"]
+        given += [f"{k}={h[k]}" for k in ("tolerance", "plates") if k in h]
         raise InputError(f"'{path}' was made from the Python field {name}: check it in Python with "
-                         f"tpms_cad.check_step(path, make_spec(field=..., level={h['level']}))")
+                         f"tpms_cad.check_step(path, make_spec(field=..., {', '.join(given)}))")
     if h["surface"] == "custom":
         if "equation" not in h:
             raise InputError(f"'{path}' has a tpms-cad header for a custom surface without its equation=")

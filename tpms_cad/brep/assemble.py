@@ -242,7 +242,7 @@ def assemble_lattice(sk: CellSkeleton, fit: TemplateFit, cells: Cell | Tiling, k
     progress = progress or Progress.quiet()
     tiling = cells if isinstance(cells, Tiling) else Tiling.translated(cells, sk.spec.cell_size)
     if tiling.cell_size != sk.spec.cell_size or any(tiling.template_of(c) != 0 for c in tiling):
-        raise ValidationError("this assembly places one template, translated by the cell size; the tiling asks "
+        raise ValueError("this assembly places one template, translated by the cell size; the tiling asks "
                               "for another template or step")
     cells = tiling.cells
     builder = LatticeBuilder(sk, fit)

@@ -54,7 +54,8 @@ def build_skeleton(spec: LatticeSpec, m: int | None = None, samples: int = 96) -
     candidates = cut_planes(spec, m)
     n = max(samples, 24 * max(len(f) for f in candidates))
     n = int(np.ceil(n / 24) * 24)  # multiples of 1/8 (and 1/6) land on samples
-    levels, signs = spec.network.levels(spec.level), spec.network.signs()
+    boundaries = spec.boundaries
+    levels, signs = [b.level for b in boundaries], [b.side for b in boundaries]
     values = sample_lattice(spec, n)
     plane_sets = [np.array([int(round(f * n)) for f in fractions] + [n]) for fractions in candidates]
     if any(np.any(np.diff(planes) < 4) for planes in plane_sets):
@@ -102,7 +103,7 @@ def find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
     """Every crossing of every level along every template edge, bracketed by the samples
     (each sign change between two samples is one root), all solved in one batch."""
     delta = sk.delta
-    surf, L = sk.spec.surface, sk.spec.cell_size
+    field, L = sk.spec.field, sk.spec.cell_size
     brackets = []  # (level index, edge, lo coordinate, f at lo, f at hi)
     for edge in template_keys(sk.m):
         vals = _edge_samples(sk, samples, edge)
@@ -122,7 +123,7 @@ def find_roots(sk: CellSkeleton, samples: np.ndarray) -> None:
     def along_edges(t: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p = base[index].copy()
         p[np.arange(len(index)), axis[index]] = t
-        f, grad = surf.field_and_gradient(p, L)
+        f, grad = field.value_and_gradient(p)
         return f - level[index], grad[np.arange(len(index)), axis[index]]
 
     roots = bracketed_roots(along_edges, lo, lo + delta, [b[3] for b in brackets], [b[4] for b in brackets],

@@ -38,8 +38,7 @@ def chord_parameters(points: np.ndarray) -> np.ndarray:
 # --- curves -----------------------------------------------------------------------------------
 def curve_distance(sk: CellSkeleton, curve: Curve, fitted: SplineCurve) -> float:
     """Largest first-order distance |F - s| / |grad F in the face plane| along the fitted curve."""
-    surf, L = sk.spec.surface, sk.spec.cell_size
-    f, g = surf.field_and_gradient(fitted(fitted.samples(8)), L)
+    f, g = sk.spec.field.value_and_gradient(fitted(fitted.samples(8)))
     g[:, curve.face[0]] = 0.0
     f = f - sk.levels[curve.level]
     return float(np.max(np.abs(f) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)))
@@ -189,16 +188,16 @@ def _newton_heights(sk: CellSkeleton, level: float, base: np.ndarray, w: np.ndar
     """Newton along w from t0, allowed to move at most `reach`; returns heights and success.
     Stops once every step is below 1e-14 L (quadratic convergence: 3-5 steps from the
     marching-cubes heights, instead of all `iterations`)."""
-    surf, L = sk.spec.surface, sk.spec.cell_size
+    field, L = sk.spec.field, sk.spec.cell_size
     t = t0.copy()
     for _ in range(iterations):
-        f, g = surf.field_and_gradient(base + t[..., None] * w, L)
+        f, g = field.value_and_gradient(base + t[..., None] * w)
         f, fw = f - level, g @ w
         step = np.divide(f, fw, out=np.zeros_like(f), where=np.abs(fw) > 1e-12)
         t = np.clip(t - np.clip(step, -0.5 * reach, 0.5 * reach), t0 - reach, t0 + reach)
         if not len(step) or np.max(np.abs(step)) < 1e-14 * L:
             break
-    f, g = surf.field_and_gradient(base + t[..., None] * w, L)
+    f, g = field.value_and_gradient(base + t[..., None] * w)
     ok = np.abs(f - level) <= 1e-10 * np.maximum(np.linalg.norm(g, axis=-1), 1e-300) * L
     return t, ok
 
@@ -245,7 +244,7 @@ class _GridFits:
         constants), so this is the boundary samples' residuals with the sign turned: how far
         the fit leans off the exact boundary points, into the inside. Where the volume
         fraction's checked bias matters it finds its sign but only part of its size, hence
-        api.BIAS_MARGIN (docs/brep.md has the table)."""
+        build.BIAS_MARGIN (docs/brep.md has the table)."""
         d, n = self.data, self.data.boundary
         (_, Bu, _), (_, Bv, _) = self._basis(0, cs.poles[0]), self._basis(1, cs.poles[1])
         return float(np.sum(tensor_values(Bu[n:], cs.height.coef, Bv[n:]) - d.h[n:])) * d.cell
@@ -258,9 +257,8 @@ class _GridFits:
         cs = ChartSurface(HeightSpline(uk, vk, coef), origin, e1, e2, w, 0.0)
         n = d.boundary
         gap = float(np.max(np.abs(tensor_values(Bu[:n], coef, Bv[:n]) - d.h[:n])))
-        surf, L = self.sk.spec.surface, self.sk.spec.cell_size
         on = cs.points_from(d.probe, tensor_values(Pu, coef, Pv))
-        f, g = surf.field_and_gradient(on, L)
+        f, g = self.sk.spec.field.value_and_gradient(on)
         dist = np.abs(f - self.sk.levels[self.chart.level]) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
         cs.error = max(gap, float(dist.max()))
         return cs

@@ -146,7 +146,7 @@ def join_curves(sk: CellSkeleton) -> None:
 
 def _cap_pieces(loop: list[Use], chain: list[tuple[tuple, bool]], key: tuple) -> list[Use]:
     """A cap's pieces with the chain's first curve standing for the joined one and the others
-    dropped: caps are laid out as pieces per lattice face (assemble.outer_face_regions), and
+    dropped: caps are laid out as pieces per lattice face (cap_regions.outer_face_regions), and
     each curve of the run is in exactly one box face's cap."""
     members = dict(chain)
     out = []

@@ -1,7 +1,7 @@
 """The fitted splines as OCC geometry: curves, pcurves and chart surfaces.
 
 Kept apart from geometry.py, which fits them with numpy and scipy alone: a command's first
-fit runs in a forked child while the command imports OCP (api._build_brep), and nothing it
+fit runs in a forked child while the command imports OCP (build._build_brep), and nothing it
 imports may pull OCP in.
 """
 

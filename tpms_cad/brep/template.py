@@ -3,7 +3,7 @@ on the charts, fitted once and shared by every cell of a lattice (assemble.py bu
 of it).
 
 Numpy and scipy only, no OCC: a command's first fit runs in a forked child while the command
-imports OCP (api._build_brep).
+imports OCP (build._build_brep).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ class TemplateFit:
     pcurves: dict[tuple, SplineCurve]  # (chart, curve key, offset) -> (u, v) curve
     edge_gap: dict[tuple, float]  # curve key -> largest curve-surface gap over its charts
     curve_target: float  # what each level curve keeps (runs on the caps are fitted to it)
-    share: float = 1.0  # of the tolerance's shares, what the fits kept (api's refits cut it)
+    share: float = 1.0  # of the tolerance's shares, what the fits kept (build's refits cut it)
     fits: int = 1  # how many fits of the cell it took to get here, this one included
 
     @property

@@ -1,4 +1,5 @@
-"""Which template each cell of a lattice uses, and the rigid motion that places it.
+"""Which template each cell of a lattice uses, and where its copy goes (a translation today;
+a rotation or mirror would go here too).
 
 The assembly asks the tiling, not the cell counts, where a cell's copy of its template goes
 and which cells the checks must look at. A uniform lattice is one template translated by

@@ -4,7 +4,7 @@ A sheet network is the wall -c <= F <= c around the minimal surface (two level s
 and F = c, and two pore labyrinths); a solid network is one labyrinth filled, F <= c (one level
 surface). Every module that needs the levels, the outward side of a level, membership or a
 signed field asks the spec's Network instead of branching on a string; its boundaries()
-are what the checks, projections and fills read (field/protocol.py).
+(field/protocol.py) are what the checks, the skeleton and the fills read.
 """
 
 from __future__ import annotations

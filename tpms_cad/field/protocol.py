@@ -30,6 +30,8 @@ import numpy as np
 
 from .surfaces import TWO_PI, Surface
 
+MIN_PERIOD, MAX_PERIOD = 1e-3, 1e4  # mm: the cell sizes a build supports (spec.MIN_CELL_SIZE, MAX_CELL_SIZE)
+
 
 @runtime_checkable
 class Field(Protocol):
@@ -128,8 +130,10 @@ def first_order_distance(boundaries: list[Boundary], points: np.ndarray) -> np.n
 class FieldSurface(Surface):
     """A periodic Field (a cube of edge L: its period on every axis) seen as a Surface of
     phases X = 2 pi x / L, for the stages that work in phases: the level solve, the valid
-    range, the B-rep's skeleton and its symmetries. Equal only to itself (the field is
-    whatever object the user made), so caches keyed by surfaces keep fields apart."""
+    range, the B-rep's skeleton and its symmetries. The field is called with points (N, 3)
+    whatever shape the stage samples in. Equal only to itself (the field is whatever object
+    the user made, and is taken as it is: change it after make_spec and cached ranges and
+    symmetries are stale), so caches keyed by surfaces keep fields apart."""
 
     source: Field | None = None
 
@@ -143,48 +147,64 @@ class FieldSurface(Surface):
     def __eq__(self, other: object) -> bool:
         return isinstance(other, FieldSurface) and other.source is self.source
 
+    def _call(self, method: str, points: np.ndarray, trailing: tuple[int, ...]) -> np.ndarray:
+        """The field's method on points (..., 3) in mm, as rows (N, 3), reshaped back."""
+        p = np.asarray(points, dtype=float)
+        out = np.asarray(getattr(self.source, method)(p.reshape(-1, 3)), dtype=float)
+        return out.reshape(p.shape[:-1] + trailing)
+
+    def _both(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(points, dtype=float)
+        f, g = self.source.value_and_gradient(p.reshape(-1, 3))
+        return (np.asarray(f, dtype=float).reshape(p.shape[:-1]),
+                np.asarray(g, dtype=float).reshape(p.shape[:-1] + (3,)))
+
     def _points(self, X, Y, Z) -> np.ndarray:
         X, Y, Z = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (X, Y, Z)))
         return np.stack([X, Y, Z], axis=-1) * (self.cell_size / TWO_PI)
 
     def value(self, X, Y, Z) -> np.ndarray:
-        return np.asarray(self.source.value(self._points(X, Y, Z)), dtype=float)
+        return self._call("value", self._points(X, Y, Z), ())
 
     def gradient(self, X, Y, Z) -> np.ndarray:
-        return np.asarray(self.source.gradient(self._points(X, Y, Z)), dtype=float) * (self.cell_size / TWO_PI)
+        return self._call("gradient", self._points(X, Y, Z), (3,)) * (self.cell_size / TWO_PI)
 
     def value_and_gradient(self, X, Y, Z) -> tuple[np.ndarray, np.ndarray]:
-        f, g = self.source.value_and_gradient(self._points(X, Y, Z))
-        return np.asarray(f, dtype=float), np.asarray(g, dtype=float) * (self.cell_size / TWO_PI)
+        f, g = self._both(self._points(X, Y, Z))
+        return f, g * (self.cell_size / TWO_PI)
 
     def gradient_z(self, X, Y, Z) -> np.ndarray:
         return self.gradient(X, Y, Z)[..., 2]
 
     def hessian(self, X, Y, Z) -> np.ndarray:
-        return np.asarray(self.source.hessian(self._points(X, Y, Z)), dtype=float) * (self.cell_size / TWO_PI) ** 2
+        return self._call("hessian", self._points(X, Y, Z), (3, 3)) * (self.cell_size / TWO_PI) ** 2
 
-    def _at(self, points: np.ndarray, cell_size: float) -> np.ndarray:
-        p = np.asarray(points, dtype=float)
-        return p if cell_size == self.cell_size else p * (self.cell_size / cell_size)
+    def _scale(self, cell_size: float) -> float:
+        """Points given for cell size `cell_size` are this field's points times this."""
+        return 1.0 if cell_size == self.cell_size else self.cell_size / cell_size
 
     def field(self, points: np.ndarray, cell_size: float = 1.0) -> np.ndarray:
-        return np.asarray(self.source.value(self._at(points, cell_size)), dtype=float)
+        return self._call("value", np.asarray(points, dtype=float) * self._scale(cell_size), ())
 
     def field_gradient(self, points: np.ndarray, cell_size: float = 1.0) -> np.ndarray:
-        g = np.asarray(self.source.gradient(self._at(points, cell_size)), dtype=float)
-        return g if cell_size == self.cell_size else g * (self.cell_size / cell_size)
+        k = self._scale(cell_size)
+        return self._call("gradient", np.asarray(points, dtype=float) * k, (3,)) * k
 
     def field_and_gradient(self, points: np.ndarray, cell_size: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        f, g = self.source.value_and_gradient(self._at(points, cell_size))
-        g = np.asarray(g, dtype=float)
-        return np.asarray(f, dtype=float), (g if cell_size == self.cell_size else g * (self.cell_size / cell_size))
+        k = self._scale(cell_size)
+        f, g = self._both(np.asarray(points, dtype=float) * k)
+        return f, g * k
 
 
 def field_surface(field: object, name: str | None = None) -> FieldSurface:
     """A user's Field as a Surface, refused (InputError, one line) unless it has the protocol's
-    methods, one period L > 0 on every axis, finite values and derivatives, and repeats over
-    its period (all tested now, so no error surfaces deep inside a build)."""
+    methods, one period L on every axis within the cell sizes a build supports, finite values
+    and derivatives of the promised shapes, a gradient that is F's (against central
+    differences, per mm), value_and_gradient that agrees with both, a declared symmetry that
+    holds, and repeats over its period (all tested now, so no error surfaces deep inside a
+    build)."""
     from ..errors import InputError
+    from .symmetry import agrees
 
     def bad(why: str) -> InputError:
         return InputError(f"field {why}", param="field")
@@ -193,11 +213,16 @@ def field_surface(field: object, name: str | None = None) -> FieldSurface:
     if missing:
         raise bad(f"must have the methods value, gradient, value_and_gradient and hessian of points in mm "
                   f"(tpms_cad.field.protocol.Field); {type(field).__name__} lacks {', '.join(missing)}")
-    period = tuple(getattr(field, "period", (None,) * 3))
-    if len(period) != 3 or any(p is None for p in period) or len({float(p) for p in period}) != 1 \
-            or not float(period[0]) > 0 or not np.isfinite(float(period[0])):
-        raise bad(f"must repeat with one period L > 0 mm on x, y and z (a cubic cell), got period={period!r}")
-    L = float(period[0])
+    try:
+        period = tuple(float(p) for p in getattr(field, "period"))
+    except (TypeError, ValueError, AttributeError):
+        period = ()
+    if len(period) != 3 or len(set(period)) != 1 or not np.isfinite(period[0]):
+        raise bad(f"must repeat with one period L > 0 mm on x, y and z (a cubic cell), got period="
+                  f"{getattr(field, 'period', None)!r}")
+    L = period[0]
+    if not MIN_PERIOD <= L <= MAX_PERIOD:
+        raise bad(f"period must be from {MIN_PERIOD:g} to {MAX_PERIOD:g} mm (a cell size), got {L:g}")
     label = name or getattr(field, "name", None) or type(field).__name__
     surf = FieldSurface(name="field", label=str(label), expression=f"field:{label}", source=field)
     rng = np.random.default_rng(0)
@@ -207,6 +232,10 @@ def field_surface(field: object, name: str | None = None) -> FieldSurface:
             f = np.asarray(field.value(pts), dtype=float)
             g = np.asarray(field.gradient(pts), dtype=float)
             h = np.asarray(field.hessian(pts), dtype=float)
+            both = field.value_and_gradient(pts)
+            step = 1e-6 * L
+            fd = np.stack([(np.asarray(field.value(pts + e), dtype=float) - np.asarray(field.value(pts - e), dtype=float))
+                           / (2 * step) for e in np.eye(3) * step], axis=-1)
     except Exception as exc:
         raise bad(f"could not be evaluated at points of shape (64, 3) ({type(exc).__name__}: {exc})") from None
     if f.shape != (64,) or g.shape != (64, 3) or h.shape != (64, 3, 3):
@@ -215,11 +244,22 @@ def field_surface(field: object, name: str | None = None) -> FieldSurface:
     if not (np.all(np.isfinite(f)) and np.all(np.isfinite(g)) and np.all(np.isfinite(h))):
         raise bad("is not finite everywhere in the cell")
     scale = max(1.0, float(np.max(np.abs(f))))
+    if np.ptp(f) < 1e-12 * scale:
+        raise bad("is constant; it defines no surface")
+    g_scale = max(float(np.max(np.abs(g))), 1e-300)
+    if not np.max(np.abs(fd - g)) <= 1e-4 * g_scale:
+        raise bad("gradient is not the derivative of its value per mm (checked against central differences)")
+    if not (np.allclose(np.asarray(both[0], dtype=float), f, rtol=0, atol=1e-12 * scale)
+            and np.allclose(np.asarray(both[1], dtype=float), g, rtol=0, atol=1e-12 * g_scale)):
+        raise bad("value_and_gradient does not give what value and gradient give")
     for axis in range(3):
         moved = pts.copy()
         moved[:, axis] += L
         if not np.max(np.abs(np.asarray(field.value(moved), dtype=float) - f)) <= 1e-9 * scale:
             raise bad(f"does not repeat with its period {L:g} mm along {'xyz'[axis]}")
-    if np.ptp(f) < 1e-12:
-        raise bad("is constant; it defines no surface")
+    for R, s in getattr(field, "symmetries", None) or ():
+        R = np.asarray(R, dtype=float)
+        if R.shape != (3, 3) or not np.array_equal(np.abs(R) @ np.ones(3), np.ones(3)) \
+                or not agrees(s * f[None, :], np.asarray(field.value(pts @ R.T), dtype=float)[None, :])[0]:
+            raise bad(f"declares a symmetry F(R p) = {s:+g} F(p) that does not hold (R = {R.tolist()})")
     return surf

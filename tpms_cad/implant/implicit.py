@@ -68,8 +68,11 @@ class FillMesh:
 
 
 def network_distance(spec, points: np.ndarray) -> np.ndarray:
-    """The network's signed field over its gradient's length: a first-order distance (mm),
-    < 0 inside, on the same scale as the body's distance."""
+    """The network's smooth signed field (Network.signed: for a sheet (F^2 - c^2) / 2c, which
+    marching cubes interpolates well where the sheet is a voxel thick) over its gradient's
+    length: about the distance (mm) near the boundary, < 0 inside, on the body's distance's
+    scale. Not field/protocol.first_order_distance, whose |F| kink in the sheet's middle
+    marching cubes would misplace."""
     f = spec.field.value(points)
     g = np.linalg.norm(spec.field.gradient(points), axis=1)
     return spec.network.signed(f, spec.level) / np.maximum(g, 1e-3 * np.pi / spec.cell_size)

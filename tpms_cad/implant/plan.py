@@ -48,8 +48,8 @@ class FillPlan:
 
 
 def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None = None,
-              level: float | None = None, network: str = "sheet", cell_size: float = 1.0,
-              tolerance: float | None = None, equation: str | None = None, skin: float = 0.0,
+              level: float | None = None, network: str = "sheet", cell_size: float | None = None,
+              tolerance: float | None = None, equation: str | None = None, field=None, skin: float = 0.0,
               origin: tuple[float, float, float] | None = None, max_faces: int = MAX_FILL_FACES,
               stl_resolution: int | None = None) -> FillPlan:
     """Check every input and size the covering lattice; refuse what cannot be built well.
@@ -61,7 +61,8 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
     if not np.all(extent > 0):
         raise InputError(f"the body {body.name} has no volume (bounding box {extent.round(6).tolist()} mm)", param="body")
     cell = make_spec(type, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                     tolerance=tolerance, equation=equation)
+                     tolerance=tolerance, equation=equation, field=field)
+    cell_size = cell.cell_size
     if cell_size > extent.min():
         raise InputError(f"cell_size {cell_size:g} mm is larger than the body {body.name} (its smallest extent "
                          f"is {extent.min():.4g} mm): a cell size up to {extent.min():.4g} mm", param="cell_size")

@@ -36,9 +36,7 @@ from OCP.TopAbs import TopAbs_EDGE, TopAbs_FORWARD, TopAbs_REVERSED
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Shape, TopoDS_Shell, TopoDS_Solid
 
-from ..occtools import volume
-from ..occtools import as_compound
-from ..occtools import edge_face_map, faces, faces_of_edge, occt_threads
+from ..occtools import as_compound, edge_face_map, faces, faces_of_edge, occt_threads, volume
 from .bodies import Distance
 
 
