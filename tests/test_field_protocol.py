@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tpms_cad import InputError, make_spec
-from tpms_cad.field.protocol import Boundary, Field, FieldSurface, SurfaceField, first_order_distance
+from tpms_cad.field.protocol import Field, FieldSurface, SurfaceField, first_order_distance
 
 # the same surface as a user would type it: G(y, -x, z), G the gyroid of Table 3.1
 ROTATED_EQUATION = "sin(Y)*cos(X) + sin(Z)*cos(Y) - sin(X)*cos(Z)"

@@ -14,6 +14,15 @@ from .solve import cmd_fea
 
 
 
+
+def finish(p, func, json: str | None = None) -> None:
+    """The end of every command's options: --json (with its help) where it prints a report,
+    the common options (--quiet ...), and the function that runs it."""
+    if json is not None:
+        p.add_argument("--json", action="store_true", help=json)
+    add_common(p)
+    p.set_defaults(func=func)
+
 def add_body_outputs(p, output: str, preview: str, force: str) -> None:
     """The outputs of a command that builds a body: the file, its report, mesh and preview."""
     p.add_argument("--report", help="write the measurements as JSON")
@@ -63,8 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
         add_body_outputs(p, output="output .step file", preview="also write a shaded PNG render of the B-rep",
                          force="write even if the checks fail (flagged in the file); run even if the memory "
                          "estimate exceeds the memory available")
-        add_common(p)
-        p.set_defaults(func=cmd_brep)
+        finish(p, cmd_brep)
 
     p = sub.add_parser("fill", help="a body (box, cylinder, tube or STEP solid) filled with a lattice, with a skin",
                        description="The lattice of whole cells over the body's bounding box, cut to the body by "
@@ -77,8 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
     add_body_outputs(p, output="output .step (B-rep, booleans) or .stl (from the implicit field, for printing)",
                      preview="also write a shaded PNG render", force="write even if the checks fail (flagged in the file)")
-    add_common(p)
-    p.set_defaults(func=cmd_fill)
+    finish(p, cmd_fill)
 
     p = sub.add_parser("check", help="check any STEP: validity, free edges, porosity, deviation",
                        description="Read a STEP file (ours or another tool's) and check it against the lattice "
@@ -97,9 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "from a tpms-cad header, else none)")
     p.add_argument("--max-fraction-error", type=float, default=0.002,
                    help="allowed |volume fraction - target| (default 0.002)")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    add_common(p)
-    p.set_defaults(func=cmd_check)
+    finish(p, cmd_check, json="print the report as JSON")
 
     p = sub.add_parser("mesh", help="tetrahedral volume mesh for FEA with gmsh (.inp, .msh, .vtu)",
                        description="Tetrahedral mesh of a STEP solid with gmsh (its own OpenCASCADE import): "
@@ -123,9 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--strain", type=float, default=0.01, help="deck compressive strain (default 0.01)")
     p.add_argument("--force", action="store_true", help="write even if the quality check fails; run even if "
                    "the memory estimate exceeds the memory available")
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-    add_common(p)
-    p.set_defaults(func=cmd_mesh)
+    finish(p, cmd_mesh, json="print the report as JSON")
 
     p = sub.add_parser("fea", help="compression FEA: effective modulus and von Mises stress (scikit-fem)",
                        description="Linear-elastic compression along z of a STEP body, or of a lattice built "
@@ -150,8 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--force", action="store_true", help="solve even on a mesh below the quality bar (SICN 0.1) "
                    "or past the memory estimate")
-    add_common(p)
-    p.set_defaults(func=cmd_fea)
+    finish(p, cmd_fea)
 
     p = sub.add_parser("report", help="morphology: porosity, surface area, walls, pores, curvature, verdict",
                        description="Porosity, solid volume, surface area and S/V, wall thickness, pore size "
@@ -159,9 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "mean and Gaussian curvature, and a verdict against the chapter's bone-ingrowth window "
                        "(pores 100-700 um, porosity > 50 %) for the cell size.")
     add_spec_arguments(p)
-    p.add_argument("--json", action="store_true", help="print as JSON")
-    add_common(p)
-    p.set_defaults(func=cmd_report)
+    finish(p, cmd_report, json="print as JSON")
 
     p = sub.add_parser("study", help="the chapter's parametric study: types x porosities -> STEP, table, plots",
                        description="Every type at every porosity: STEP (and STL with --stl), a preview, the "
@@ -182,8 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the cases on this Dask cluster (e.g. tcp://host:8786) instead of local processes")
     p.add_argument("--out", required=True, help="output folder")
-    add_common(p)
-    p.set_defaults(func=cmd_study)
+    finish(p, cmd_study)
 
     p = sub.add_parser("calibrate", help="level constant vs volume fraction table, fit and plot",
                        description="The chapter's Table 3.2 for 10-90 % volume fraction, a polynomial fit c(VF) "
@@ -192,9 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--network", default="sheet", choices=["sheet", "solid"])
     p.add_argument("--csv", help="write the table as CSV")
     p.add_argument("--plot", help="write VF against c as PNG")
-    p.add_argument("--json", action="store_true", help="print as JSON")
-    add_common(p)
-    p.set_defaults(func=cmd_calibrate)
+    finish(p, cmd_calibrate, json="print as JSON")
 
     p = sub.add_parser("types", help="the surface types, their equations and valid ranges")
     p.set_defaults(func=cmd_types)

@@ -127,8 +127,8 @@ def tangency_angle(spec: LatticeSpec, corner, points: np.ndarray, normals: np.nd
     theta = np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", g, normals)) / gn, 0.0, 1.0))
     kappa = 2 * np.pi / L
     worst = np.inf
-    for c in spec.network.levels(spec.level):
-        d = np.abs(f - c) / gn
+    for boundary in spec.boundaries:
+        d = np.abs(f - boundary.level) / gn
         worst = min(worst, float(np.sqrt(theta ** 2 + 2 * kappa * d).min()))
     return float(np.degrees(min(worst, np.pi / 2)))
 
