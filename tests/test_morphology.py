@@ -11,7 +11,8 @@ import trimesh
 from skimage.measure import marching_cubes
 
 from tpms_cad import make_spec
-from tpms_cad.analysis.morphology import level_samples, morphology
+from tpms_cad.analysis.morphology import morphology
+from tpms_cad.field.level_samples import level_samples
 from tpms_cad.field.surfaces import TWO_PI, get_surface
 
 from helpers import EXE, run_cli
