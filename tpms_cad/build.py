@@ -233,7 +233,7 @@ def _build_brep(spec: LatticeSpec, keep_fragments: bool, boxes: int | None, prog
         # plates' fuse leaves as they are; validity, free edges and volume on the whole body
         try:
             check = check_brep(shape, sk.boundaries, caps=spec.cap_planes,
-                               sample=sample_faces(asm), beside=forks_safe)
+                               sample=sample_faces(asm), beside=forks_safe, walls=spec.walls_measure)
         except BaseException:
             if prepared is not None:
                 prepared.cancel()

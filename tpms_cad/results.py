@@ -112,12 +112,13 @@ class BrepResult:
         fraction counts the corner fragments that were dropped (reported on their own), as the
         fit does: at low porosity they are large enough that a cell whose surfaces were right
         failed for having dropped them (docs/brep.md)."""
-        from .analysis.verify import judge
+        from .analysis.verify import judge, wall_failures
 
         s = self.spec
         whole = replace(self.check, volume=self.check.volume + sum(self.dropped_fragments))
         failed = judge(whole, s.tolerance, s.box_volume, s.volume_fraction, MAX_FRACTION_ERROR,
                        extra_volume=s.plates_volume)
+        failed += wall_failures(self.check, s)
         if self.fuse_volume_error is not None and abs(self.fuse_volume_error) > MAX_FUSE_VOLUME_ERROR:
             failed.append(f"fusing the plates changed the volume by {self.fuse_volume_error:+.2e} "
                           f"(allowed ±{MAX_FUSE_VOLUME_ERROR:g})")
@@ -147,6 +148,7 @@ class BrepResult:
             "deviation_max_mm": c.deviation_max, "deviation_rms_mm": c.deviation_rms,
             "deviation_max_over_cell": None if c.deviation_max is None else c.deviation_max / self.spec.cell_size,
             "deviation_points": c.deviation_points,
+            **({} if c.wall_min is None else {"wall_min_mm": c.wall_min, "wall_max_mm": c.wall_max}),
             "smallest_face_area_mm2": c.smallest_face_area,
             "max_edge_tolerance_mm": c.max_edge_tolerance, "max_vertex_tolerance_mm": c.max_vertex_tolerance,
             "dropped_fragments": len(self.dropped_fragments),

@@ -43,6 +43,8 @@ class LatticeSpec:
     cells: tuple[int, int, int]
     tolerance: float
     plates: float = 0.0  # mm: solid plates this thick on the bottom (z < 0) and top (z > H); 0 none
+    walls: str = "levelset"  # "levelset": -c <= F <= c; "constant": within thickness / 2 of F = 0
+    thickness: float = 0.0  # mm: the constant wall (walls "constant"), and level = thickness / 2
 
     @property
     def porosity(self) -> float:
@@ -54,6 +56,17 @@ class LatticeSpec:
         the surface at the cell size, so its length is the cell size also for a user's field
         (whose points may then come in any shape (..., 3))."""
         return SurfaceField(self.surface, self.cell_size)
+
+    @property
+    def wall_surface(self) -> Surface | None:
+        """With constant walls, the surface F = 0 the walls are offset from (else None)."""
+        return self.surface.source.surface if self.walls == "constant" else None
+
+    @property
+    def walls_measure(self) -> tuple[Surface, float, float] | None:
+        """What a check measures constant walls against: (F = 0's surface, cell size, half the
+        wall); None for level-set sheets."""
+        return None if self.walls != "constant" else (self.wall_surface, self.cell_size, self.level)
 
     @property
     def boundaries(self) -> list[Boundary]:
@@ -103,6 +116,8 @@ class LatticeSpec:
         d["cells"] = list(self.cells)
         if not self.plates:
             del d["plates"]  # files and reports of plain lattices read as they did
+        if self.walls == "levelset":
+            del d["walls"], d["thickness"]  # likewise the level-set sheets
         return d
 
 
@@ -183,6 +198,8 @@ def make_spec(
     cells: int | tuple[int, ...] = 1,
     tolerance: float | None = None,
     plates: float = 0.0,
+    walls: str | None = None,
+    thickness: float | None = None,
 ) -> LatticeSpec:
     """Check every input and solve the level constant for the porosity (or the reverse).
 
@@ -199,6 +216,11 @@ def make_spec(
             (default 1e-3 x cell size).
         plates: thickness in mm of solid plates on the bottom and top faces (the chapter's
             compression set-up), fused to the lattice; 0 for none.
+        walls: "levelset" (the sheet -c <= F <= c, whose wall varies; the default) or
+            "constant" (the chapter's bilayer: every point within thickness / 2 of F = 0;
+            sheets only; the default when a thickness is given).
+        thickness: the constant wall in mm (implies walls "constant"); or give the porosity
+            and it is solved (Steiner's formula, field/walls.py).
     Returns:
         LatticeSpec, the one validated description every builder takes.
     Raises:
@@ -231,6 +253,9 @@ def make_spec(
             f"tolerance must be from {t_lo:g} to {t_hi:g} mm ({TOLERANCE_RANGE[0]:g} to {TOLERANCE_RANGE[1]:g} "
             f"x cell size, at least {MIN_TOLERANCE:g} mm), got {tolerance:g}", param="tolerance")
     plates = check_plates(plates, tolerance, cell_size)
+    if thickness is not None or (walls is not None and str(walls).lower() != "levelset"):
+        return _constant_walls(surface, network, walls, thickness, porosity, level, field, cell_size, cell_tuple,
+                               float(tolerance), plates)
     if (porosity is None) == (level is None):
         raise InputError("give exactly one of porosity and level", param="porosity")
     what = f"{network} {surface.name}"
@@ -267,3 +292,43 @@ def check_wall(name: str, value: float, tolerance: float, upper: float, upper_is
         raise InputError(f"{name} must be 0 (none) or from {lo:g} to {upper:.4g} mm (10 x tolerance to "
                          f"{upper_is}), got {v:g}", param=name)
     return v
+
+
+WALLS = ("levelset", "constant")
+
+
+def _constant_walls(surface: Surface, network: Network, walls: str, thickness: float | None,
+                    porosity: float | None, level: float | None, field, cell_size: float,
+                    cells: tuple[int, int, int], tolerance: float, plates: float) -> LatticeSpec:
+    """The spec of a constant-wall sheet: the surface's signed distance (field/distance.py)
+    with levels +-thickness / 2, the thickness given or solved from the porosity."""
+    from .field.distance import DistanceField
+    from .field.walls import constant_walls
+
+    kind = "constant" if walls is None else str(walls).lower()
+    if kind not in WALLS:
+        raise InputError(f"walls must be one of {', '.join(WALLS)}, got {walls!r}", param="walls")
+    if kind == "levelset":
+        raise InputError("a thickness makes constant walls, not level-set ones: give walls 'constant' (or no "
+                         "walls) with it", param="thickness")
+    if field is not None:
+        raise InputError("constant walls are offset from a built-in type's or an equation's F = 0, not a field",
+                         param="field")
+    if network is not Network.SHEET:
+        raise InputError("constant walls are a sheet's (the band around F = 0); a solid network has no wall",
+                         param="walls")
+    if level is not None:
+        raise InputError("a level sets the level-set sheet; constant walls take a thickness or a porosity",
+                         param="level")
+    if (thickness is None) == (porosity is None):
+        raise InputError("give exactly one of thickness and porosity for constant walls", param="thickness")
+    t, vf = constant_walls(surface, thickness=None if thickness is None else _finite_number("thickness", thickness),
+                           porosity=None if porosity is None else _finite_number("porosity", porosity),
+                           cell_size=cell_size)
+    if t < 10.0 * tolerance:
+        raise InputError(f"a wall of {t:.4g} mm is thinner than 10 x the tolerance ({10 * tolerance:g} mm), below "
+                         "what the fits resolve: a finer tolerance or a thicker wall", param="thickness")
+    view = FieldSurface(name=surface.name, label=surface.label, expression=surface.expression,
+                        aliases=surface.aliases, source=DistanceField(surface, cell_size, t / 2))
+    return LatticeSpec(view, Network.SHEET, t / 2, float(vf), cell_size, cells, tolerance, plates,
+                       walls="constant", thickness=float(t))

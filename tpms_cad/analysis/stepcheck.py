@@ -19,7 +19,7 @@ from ..io.files import require_file
 from ..io.step import read_step_parameters
 from ..quiet import c_stdout_silenced
 from ..spec import LatticeSpec, make_spec
-from .verify import Box, BrepCheck, bounding_box, check_brep, judge
+from .verify import Box, BrepCheck, bounding_box, check_brep, judge, wall_failures
 
 
 @dataclass
@@ -47,6 +47,7 @@ class StepCheck:
             "volume_fraction_target": s.volume_fraction, "porosity": 1 - self.volume_fraction,
             "deviation_max_mm": c.deviation_max, "deviation_rms_mm": c.deviation_rms,
             "deviation_points": c.deviation_points, "tolerance_mm": s.tolerance,
+            **({} if c.wall_min is None else {"wall_min_mm": c.wall_min, "wall_max_mm": c.wall_max}),
             "smallest_face_area_mm2": c.smallest_face_area,
             "max_edge_tolerance_mm": c.max_edge_tolerance, "max_vertex_tolerance_mm": c.max_vertex_tolerance,
             "bounding_box_mm": [list(self.box[0]), list(self.box[1])],
@@ -105,9 +106,12 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
     else:
         raise InputError(f"'{path}' has a tpms-cad header naming an unknown surface type {h['surface']!r}; "
                          f"give the type ({', '.join(SURFACE_NAMES)}) or an equation")
+    if h.get("walls", "levelset") == "constant":  # the level is half the wall: the thickness says it
+        walls = {"walls": "constant", "thickness": _header_number(path, h, "thickness")}
+    else:
+        walls = {"level": _header_number(path, h, "level")}
     return {
-        **shape, "network": h.get("network", "sheet"),
-        "level": _header_number(path, h, "level"),
+        **shape, "network": h.get("network", "sheet"), **walls,
         "cell_size": _header_number(path, h, "cell_size") if "cell_size" in h else 1.0, "cells": cells,
         "tolerance": _header_number(path, h, "tolerance") if "tolerance" in h else None,
         "plates": _header_number(path, h, "plates") if "plates" in h else 0.0,
@@ -119,8 +123,11 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
     require_file(path)
     args = {k: v for k, v in given.items() if v is not None}
     header = header_spec_arguments(path)
-    if "porosity" in args:
+    if "porosity" in args or "level" in args or "thickness" in args:
         header.pop("level", None)
+        header.pop("thickness", None)
+    if args.get("walls") == "levelset":
+        header.pop("thickness", None)
     if "type" in args or "equation" in args:
         header.pop("type", None)
         header.pop("equation", None)
@@ -128,8 +135,8 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
     if "type" not in merged and "equation" not in merged:
         raise InputError(f"'{path}' has no tpms-cad header; say what it should be: the type (or an "
                          "equation) and the porosity or level (and the cell size and cells)")
-    if "porosity" not in merged and "level" not in merged:
-        raise InputError("say what the file should be: its porosity or level")
+    if "porosity" not in merged and "level" not in merged and "thickness" not in merged:
+        raise InputError("say what the file should be: its porosity or level (or its wall thickness)")
     try:
         return make_spec(merged.pop("type", None), **merged)
     except InputError as exc:
@@ -168,10 +175,10 @@ def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: f
         InputError: the file is missing or not a readable STEP solid.
     """
     shape = read_step(path)
-    check = check_brep(shape, spec.boundaries, caps=spec.cap_planes)
+    check = check_brep(shape, spec.boundaries, caps=spec.cap_planes, walls=spec.walls_measure)
     box = bounding_box(shape, 0.02 * spec.cell_size)
     failures = judge(check, spec.tolerance, spec.box_volume, spec.volume_fraction, max_fraction_error,
-                     extra_volume=spec.plates_volume)
+                     extra_volume=spec.plates_volume) + wall_failures(check, spec)
     mismatch = box_mismatch(box, spec)
     if mismatch:
         failures.append(mismatch)

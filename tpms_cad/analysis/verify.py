@@ -18,6 +18,7 @@ from OCP.TopAbs import TopAbs_EDGE, TopAbs_SHELL, TopAbs_SOLID, TopAbs_VERTEX
 from OCP.TopExp import TopExp_Explorer
 
 from ..field.protocol import Boundary, field_of, levels_of
+from ..field.surfaces import Surface
 from ..occtools import (edge_face_map, face_area, faces, has_triangulation, max_tolerance, mesh_faces,
                         triangles, triangulated_area, triangulation, uv_nodes, volume)
 from ..spec import Planes
@@ -38,6 +39,8 @@ class BrepCheck:
     deviation_max: float | None = None
     deviation_rms: float | None = None
     deviation_points: int = 0
+    wall_min: float | None = None  # constant walls: 2 x the least and largest distance to F = 0
+    wall_max: float | None = None  # of the faces' sample points (mm)
     notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
@@ -173,20 +176,54 @@ def level_set_distance(boundaries: list[Boundary], points: np.ndarray, iteration
     return np.linalg.norm(p - points, axis=1) + np.where(step_len > 1e-12 * cell_size, step_len, 0.0)
 
 
-def deviation(shape, boundaries: list[Boundary], caps: Planes | None = None) -> tuple[float, float, int] | None:
+def mid_surface_distance(surface: Surface, cell_size: float, points: np.ndarray, iterations: int = 200) -> np.ndarray:
+    """Distance from each point to F = 0, by this module's own iteration (not field/distance.py's
+    Newton, which built the walls): the foot x is pulled onto F = 0 along grad F, then slid in
+    the tangent plane toward the point, until it moves less than 1e-13 L. It converges for
+    points within the surface's reach, where a wall's faces are."""
+    p = np.asarray(points, dtype=float)
+    x = p.copy()
+    for _ in range(iterations):
+        f, g = surface.field_and_gradient(x, cell_size)
+        x = x - (f / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300))[:, None] * g
+        g = surface.field_gradient(x, cell_size)
+        n = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+        off = p - x
+        slide = off - np.einsum("ij,ij->i", off, n)[:, None] * n
+        x = x + slide
+        if np.max(np.linalg.norm(slide, axis=1), initial=0.0) < 1e-13 * cell_size:
+            break
+    f, g = surface.field_and_gradient(x, cell_size)
+    x = x - (f / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300))[:, None] * g
+    return np.linalg.norm(p - x, axis=1)
+
+
+Walls = tuple[Surface, float, float]  # (the surface F = 0, cell size, half the wall) of constant walls
+
+
+def deviation(shape, boundaries: list[Boundary], caps: Planes | None = None,
+              walls: Walls | None = None) -> tuple[float, float, int, float | None, float | None] | None:
     """Largest and rms distance from the boundaries of the points sampled inside the shape's
-    faces that are not caps (face_sample_points), and how many there are; None without any."""
+    faces that are not caps (face_sample_points), how many there are, and with constant walls
+    the least and largest wall (2 x the distance to F = 0); None without any. With walls the
+    distance is | distance to F = 0 - half the wall |, measured by mid_surface_distance."""
     cell_size = field_of(boundaries).length
     clouds = face_sample_points(shape, 0.02 * cell_size, caps, tol=1e-6 * cell_size)
     if not clouds:
         return None
     pts = np.concatenate(clouds)
-    d = level_set_distance(boundaries, pts)
-    return float(d.max()), float(np.sqrt(np.mean(d * d))), int(len(pts))
+    if walls is None:
+        d, wall = level_set_distance(boundaries, pts), None
+    else:
+        surface, L, half = walls
+        to_mid = mid_surface_distance(surface, L, pts)
+        d, wall = np.abs(to_mid - half), (2 * float(to_mid.min()), 2 * float(to_mid.max()))
+    return (float(d.max()), float(np.sqrt(np.mean(d * d))), int(len(pts)),
+            *(wall if wall is not None else (None, None)))
 
 
 def check_brep(shape, boundaries: list[Boundary] | None = None, caps: Planes | None = None, sample=None,
-               beside: bool = False) -> BrepCheck:
+               beside: bool = False, walls: Walls | None = None) -> BrepCheck:
     """Validity, topology counts, volume, slivers, tolerances and (given the boundaries the
     faces should lie on: LatticeSpec.boundaries) the deviation.
 
@@ -196,6 +233,8 @@ def check_brep(shape, boundaries: list[Boundary] | None = None, caps: Planes | N
     sample: a shape holding the faces to measure deviation and face areas on (a lattice's
     template cell and a few copies); validity, counts, volume and tolerances are always
     taken on the whole shape.
+    walls: (surface, cell size, half the wall) of constant walls: the deviation is each
+    face's distance to F = 0 less half the wall, by this module's own closest points.
     beside: measure the deviation in a forked child (parallel.Beside) while this process checks
     the rest, so the meshing and sampling run beside the other checks. Only where a fork is
     safe (no OCCT thread pool started in this process: occtools.may_have_occt_threads)."""
@@ -205,15 +244,16 @@ def check_brep(shape, boundaries: list[Boundary] | None = None, caps: Planes | N
     if beside and measures_deviation:
         from ..parallel import Beside
 
-        pending = Beside(lambda: deviation(measured, boundaries, caps))
+        pending = Beside(lambda: deviation(measured, boundaries, caps, walls))
     try:
         result = _check_rest(shape, measured)
         if measures_deviation:
             # after the other checks: its meshing puts triangulations on the faces, which
             # smallest_face_area would read
-            found = pending.result() if pending is not None else deviation(measured, boundaries, caps)
+            found = pending.result() if pending is not None else deviation(measured, boundaries, caps, walls)
             if found is not None:
-                result.deviation_max, result.deviation_rms, result.deviation_points = found
+                (result.deviation_max, result.deviation_rms, result.deviation_points,
+                 result.wall_min, result.wall_max) = found
     finally:
         if pending is not None:
             pending.cancel()
@@ -280,3 +320,15 @@ def judge(check: BrepCheck, tolerance: float, box_volume: float, volume_fraction
         out.append(f"sliver face: smallest face area {check.smallest_face_area:.3g} mm^2 "
                    f"< tolerance^2 = {tolerance ** 2:.3g} mm^2")
     return out
+
+
+def wall_failures(check: BrepCheck, spec) -> list[str]:
+    """Constant walls: the walls measured at the faces must be the spec's thickness within
+    2 x the tolerance (each face lies within the tolerance of its parallel surface)."""
+    if spec.walls != "constant" or check.wall_min is None:
+        return []
+    lo, hi = spec.thickness - 2 * spec.tolerance, spec.thickness + 2 * spec.tolerance
+    if lo <= check.wall_min and check.wall_max <= hi:
+        return []
+    return [f"walls measured at the faces from {check.wall_min:.5g} to {check.wall_max:.5g} mm, not "
+            f"{spec.thickness:.5g} mm within 2 x the tolerance"]

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..io.files import check_outputs
-from .options import progress_for, spec_from
+from .options import describe_walls, progress_for, spec_from
 
 
 # --- stl ------------------------------------------------------------------------------------
@@ -34,7 +34,7 @@ def cmd_stl(args: argparse.Namespace) -> int:
     failed = report.get("flagged")
     print(f"wrote {args.output}: {report['triangles']} triangles, "
           f"{'watertight' if report['watertight'] else 'NOT watertight'}, {report['bodies']} body(ies)")
-    print(f"  {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity {spec.porosity:.4f}")
+    print(f"  {spec.network} {spec.surface.name}, {describe_walls(spec)}, porosity {spec.porosity:.4f}")
     print(f"  volume {report['volume']:.6g} mm^3 (target {report['target_volume']:.6g}, "
           f"{100 * report['volume_error']:+.3f} %)")
     q = report["quality_before"]
@@ -72,7 +72,7 @@ def cmd_brep(args: argparse.Namespace) -> int:
     print(f"wrote {args.output}: {report['solids']} solid(s), {report['faces']} faces ({kinds}), "
           f"{report['step_bytes'] / 1e6:.2f} MB")
     print(f"  {spec.network} {spec.surface.name}, {spec.cells_label} cells of {spec.cell_size:g} mm, "
-          f"level c = {spec.level:.6f}")
+          f"{describe_walls(spec)}")
     print(f"  valid: {report['valid']}, free edges: {report['free_edges']}, volume fraction "
           f"{report['volume_fraction']:.5f} (target {spec.volume_fraction:.5f})")
     if spec.plates:
@@ -101,7 +101,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     spec = spec_for_file(args.file, type=args.type, equation=args.equation, network=args.network,
                          porosity=args.porosity, level=args.level, cell_size=args.cell_size,
                          cells=tuple(args.cells) if args.cells else None, tolerance=args.tolerance,
-                         plates=args.plates)
+                         plates=args.plates, walls=args.walls, thickness=args.thickness)
     progress.step(f"reading {args.file} and checking it against a {spec.network} {spec.surface.name}")
     result = check_step(args.file, spec, args.max_fraction_error)
     rep = result.report()
@@ -111,7 +111,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         c = result.check
         kinds = ", ".join(f"{v} {k}" for k, v in c.faces_by_kind.items())
         print(f"{args.file}: {'PASSED' if rep['passed'] else 'FAILED'}")
-        print(f"  expected: {spec.network} {spec.surface.name}, level c = {spec.level:.6f}, porosity "
+        print(f"  expected: {spec.network} {spec.surface.name}, {describe_walls(spec)}, porosity "
               f"{spec.porosity:.4f}, {spec.cells_label} cells of {spec.cell_size:g} mm"
               + (f", plates {spec.plates:g} mm" if spec.plates else ""))
         print(f"  valid: {c.valid}, solids: {c.solids}, shells: {c.shells}, free edges: {c.free_edges}")
@@ -120,7 +120,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"  volume {c.volume:.6g} mm^3{plates}: volume fraction {result.volume_fraction:.5f} "
               f"(target {spec.volume_fraction:.5f}), porosity {1 - result.volume_fraction:.5f}")
         if c.deviation_max is not None:
-            print(f"  deviation from the level surfaces: max {c.deviation_max:.3g} mm, rms {c.deviation_rms:.3g} mm "
+            print(f"  deviation from the {'parallel' if spec.walls == 'constant' else 'level'} surfaces: max {c.deviation_max:.3g} mm, rms {c.deviation_rms:.3g} mm "
                   f"over {c.deviation_points} points (tolerance {spec.tolerance:.3g} mm)")
         print(f"  largest tolerance: edge {c.max_edge_tolerance:.3g} mm, vertex {c.max_vertex_tolerance:.3g} mm")
         lo, hi = result.box

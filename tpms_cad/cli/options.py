@@ -41,6 +41,23 @@ def add_spec_arguments(p: argparse.ArgumentParser) -> None:
                    help="cells per axis: N or NX NY NZ (default 1)")
 
 
+def add_walls_arguments(p: argparse.ArgumentParser) -> None:
+    """--walls and --thickness: the sheet's kind of wall (commands that build or check a sheet)."""
+    g = p.add_argument_group("walls (sheets)")
+    g.add_argument("--walls", choices=["levelset", "constant"], default=None,
+                   help="levelset: the band -c <= F <= c, whose wall varies (default); constant: every point "
+                   "within T/2 of F = 0 (the chapter's bilayer), T solved from --porosity or given by --thickness")
+    g.add_argument("--thickness", type=float, default=None, metavar="T",
+                   help="constant wall thickness in mm (implies --walls constant; instead of --porosity)")
+
+
+def describe_walls(spec) -> str:
+    """The sheet's wall as a summary line says it: its level, or its constant thickness."""
+    if spec.walls == "constant":
+        return f"constant walls {spec.thickness:.6g} mm (levels +-{spec.level:.6g} mm of the distance to F = 0)"
+    return f"level c = {spec.level:.6f}"
+
+
 def progress_for(args: argparse.Namespace):
     """A progress display unless --quiet (and none when stderr is not a terminal)."""
     from ..progress import Progress
@@ -56,10 +73,13 @@ def spec_from(args: argparse.Namespace, default_cells: int = 1):
     from ..spec import make_spec
 
     kind = args.type if args.type is not None or args.equation is not None else DEFAULT_TYPE
-    porosity = DEFAULT_POROSITY if args.porosity is None and args.level is None else args.porosity
+    thickness = getattr(args, "thickness", None)
+    given = args.porosity is not None or args.level is not None or thickness is not None
+    porosity = args.porosity if given else DEFAULT_POROSITY
     return make_spec(
         kind, equation=args.equation, network=args.network, porosity=porosity,
         level=args.level, cell_size=args.cell_size,
         cells=tuple(args.cells) if args.cells else default_cells,
         tolerance=getattr(args, "tolerance", None), plates=getattr(args, "plates", None) or 0.0,
+        walls=getattr(args, "walls", None), thickness=thickness,
     )

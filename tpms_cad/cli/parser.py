@@ -9,7 +9,7 @@ from .. import __version__
 from .explore import cmd_calibrate, cmd_report, cmd_study, cmd_types
 from .fill import add_fill_arguments, cmd_fill
 from .make import cmd_brep, cmd_check, cmd_mesh, cmd_stl
-from .options import Parser, add_common, add_spec_arguments
+from .options import Parser, add_common, add_spec_arguments, add_walls_arguments
 from .solve import cmd_fea
 
 
@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("stl", help="capped, watertight STL for printing (marching cubes)",
                        description="Capped, watertight STL of a TPMS cell or lattice (the chapter's 3.4.5 path).")
     add_spec_arguments(p)
+    add_walls_arguments(p)
     p.add_argument("--resolution", type=int, default=48, help="samples per cell edge (8..400, default 48)")
     p.add_argument("--ascii", action="store_true", help="ASCII STL (default binary)")
     p.add_argument("--optimize", action="store_true",
@@ -59,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
                            description=f"A closed, valid solid STEP of {what}: B-spline faces fitted to the "
                            "level surfaces, planar caps on the box, shared edges (no free edges).")
         add_spec_arguments(p)
+        add_walls_arguments(p)
         p.add_argument("--tolerance", type=float, default=None,
                        help="max deviation from the level surfaces in mm: 1e-5 to 0.05 x cell size, at least "
                        "1e-6 mm (default 0.001 x cell size)")
@@ -96,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "corner (x = 2 pi X / L).")
     p.add_argument("file", help="STEP file to check")
     add_spec_arguments(p)
+    add_walls_arguments(p)
     p.set_defaults(network=None, cell_size=None)
     p.add_argument("--tolerance", type=float, default=None,
                    help="allowed deviation in mm (default: the header's, else 0.001 x cell size)")

@@ -44,31 +44,42 @@ class LevelSurface:
         self.samples = np.mod(samples.points * (cell_size / TWO_PI), cell_size)
         self._tree = cKDTree(self.samples, boxsize=cell_size)
 
-    def closest(self, points: np.ndarray, iterations: int = 30) -> ClosestPoints:
-        """The closest points of points (N, 3) in mm (any position: the cell repeats)."""
+    def closest(self, points: np.ndarray, iterations: int = 30, near: bool = False) -> ClosestPoints:
+        """The closest points of points (N, 3) in mm (any position: the cell repeats).
+        near: every point is well within the reach, so Newton starts from its projection
+        along grad F (project_onto_levels) instead of the nearest sample, a KD-tree query
+        that costs more than the Newton steps."""
         L = self.cell_size
         p = np.asarray(points, dtype=float).reshape(-1, 3)
-        _, index = self._tree.query(np.mod(p, L))
-        seed = self.samples[index]
-        x = seed + np.round((np.mod(p, L) - seed) / L) * L + (p - np.mod(p, L))  # the seed's copy nearest p
+        if near:
+            x = project_onto_levels(self.field, p, self.level, iterations=3)
+        else:
+            _, index = self._tree.query(np.mod(p, L))
+            seed = self.samples[index]
+            x = seed + np.round((np.mod(p, L) - seed) / L) * L + (p - np.mod(p, L))  # the seed's copy nearest p
         g = self.field.gradient(x)
         lam = np.einsum("ij,ij->i", p - x, g) / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300)
         done = np.zeros(len(p), bool)
-        for _ in range(iterations):
-            f, g = self.field.value_and_gradient(x)
-            h = self.field.hessian(x)
-            r = np.concatenate([(x - p + lam[:, None] * g), (f - self.level)[:, None]], axis=1)
-            J = np.zeros((len(p), 4, 4))
-            J[:, :3, :3] = np.eye(3) + lam[:, None, None] * h
+        active = np.arange(len(p))
+        for _ in range(iterations):  # Newton on the points still moving only
+            xa, la = x[active], lam[active]
+            f, g = self.field.value_and_gradient(xa)
+            h = self.field.hessian(xa)
+            r = np.concatenate([(xa - p[active] + la[:, None] * g), (f - self.level)[:, None]], axis=1)
+            J = np.zeros((len(active), 4, 4))
+            J[:, :3, :3] = np.eye(3) + la[:, None, None] * h
             J[:, :3, 3] = g
             J[:, 3, :3] = g
             step = np.linalg.solve(J, -r[..., None])[..., 0]
             # no step longer than a tenth of a cell: a far point must not jump across the lattice
-            scale = np.minimum(1.0, 0.1 * L / np.maximum(np.linalg.norm(step[:, :3], axis=1), 1e-300))
-            x = x + scale[:, None] * step[:, :3]
-            lam = lam + scale * step[:, 3]
-            done = np.linalg.norm(step[:, :3], axis=1) < 1e-13 * L
-            if done.all():
+            length = np.linalg.norm(step[:, :3], axis=1)
+            scale = np.minimum(1.0, 0.1 * L / np.maximum(length, 1e-300))
+            x[active] = xa + scale[:, None] * step[:, :3]
+            lam[active] = la + scale * step[:, 3]
+            moving = length >= 1e-13 * L
+            done[active[~moving]] = True
+            active = active[moving]
+            if not len(active):
                 break
         f = self.field.value(p) - self.level
         converged = done & self._on(x)
@@ -79,3 +90,75 @@ class LevelSurface:
     def _on(self, x: np.ndarray) -> np.ndarray:
         g = np.maximum(np.linalg.norm(self.field.gradient(x), axis=1), 1e-300)
         return np.abs(self.field.value(x) - self.level) <= 1e-9 * g * self.cell_size
+
+
+class DistanceField:
+    """The signed distance to F = 0 of a periodic surface at cell size L, as a Field (mm): its
+    levels +-h are the parallel surfaces of a constant wall T = 2 h (the chapter's bilayer).
+    The gradient is the unit normal at the closest point; the Hessian is S (I + d S)^-1, S the
+    shape operator there (grad n in the tangent plane, eigenvalues the principal curvatures),
+    so the principal curvatures of the level d are kappa / (1 + d kappa).
+
+    It is exact where the first-order distance d1 = F / |grad F| could put a point on either
+    side of +-h: within a factor 1 + eps of h, eps measured on this surface (1.5 x the largest
+    |d1 / d - 1| over random points with |d| from h / 2 to 2 h, plus 0.02). Elsewhere d1 stands
+    in: only the side of +-h matters there (the skeleton's samples, membership), near the
+    mid-surface d1 is already close, and near the medial axis the closest point is not unique."""
+
+    def __init__(self, surface: Surface, cell_size: float, half_thickness: float, probes: int = 20_000) -> None:
+        self.surface, self.cell_size = surface, float(cell_size)
+        self.length = self.cell_size
+        self.period = (self.cell_size,) * 3
+        self.half_thickness = float(half_thickness)
+        self.name = f"{surface.name} walls {2 * half_thickness:g} mm"
+        self._level = LevelSurface(surface, cell_size)
+        self.field = self._level.field
+        h = self.half_thickness
+        p = np.random.default_rng(20261222).uniform(0.0, self.cell_size, size=(probes, 3))
+        exact = self._level.closest(p).distance
+        f, g = self.field.value_and_gradient(p)
+        first = f / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+        near = (np.abs(exact) >= 0.5 * h) & (np.abs(exact) <= 2.0 * h)
+        self.eps = 1.5 * float(np.max(np.abs(first[near] / exact[near] - 1.0), initial=0.0)) + 0.02
+        self.exact = (h / (1.0 + self.eps), h * (1.0 + self.eps))
+
+    def _evaluate(self, points: np.ndarray, hessian: bool = False):
+        p = np.asarray(points, dtype=float)
+        flat = p.reshape(-1, 3)
+        f, g = self.field.value_and_gradient(flat)
+        gn = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+        d = f / gn
+        grad = g / gn[:, None]
+        hess = np.zeros((len(flat), 3, 3))
+        near = (np.abs(d) > self.exact[0]) & (np.abs(d) < self.exact[1])
+        if near.any():
+            found = self._level.closest(flat[near], near=True)
+            d[near] = found.distance
+            gf = self.field.gradient(found.foot)
+            n = gf / np.linalg.norm(gf, axis=1, keepdims=True)
+            grad[near] = n
+            if hessian:
+                tangent = np.eye(3) - n[:, :, None] * n[:, None, :]
+                S = tangent @ self.field.hessian(found.foot) @ tangent / np.linalg.norm(gf, axis=1)[:, None, None]
+                hess[near] = S @ np.linalg.inv(np.eye(3) + found.distance[:, None, None] * S)
+        if hessian and (~near).any():  # first order: grad of F / |grad F|, enough off the walls
+            far = ~near
+            H = self.field.hessian(flat[far])
+            n = grad[far]
+            tangent = np.eye(3) - n[:, :, None] * n[:, None, :]
+            hess[far] = tangent @ H @ tangent / gn[far][:, None, None]
+        shape = p.shape[:-1]
+        return d.reshape(shape), grad.reshape(shape + (3,)), hess.reshape(shape + (3, 3))
+
+    def value(self, points: np.ndarray) -> np.ndarray:
+        return self._evaluate(points)[0]
+
+    def gradient(self, points: np.ndarray) -> np.ndarray:
+        return self._evaluate(points)[1]
+
+    def value_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d, g, _ = self._evaluate(points)
+        return d, g
+
+    def hessian(self, points: np.ndarray) -> np.ndarray:
+        return self._evaluate(points, hessian=True)[2]
