@@ -127,7 +127,7 @@ class DistanceField:
         flat = p.reshape(-1, 3)
         f, g = self.field.value_and_gradient(flat)
         gn = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
-        d = f / gn
+        d = np.clip(f / gn, -self.cell_size, self.cell_size)  # no point is farther than a cell from F = 0
         grad = g / gn[:, None]
         hess = np.zeros((len(flat), 3, 3))
         near = (np.abs(d) > self.exact[0]) & (np.abs(d) < self.exact[1])
