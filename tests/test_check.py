@@ -210,3 +210,20 @@ def test_an_invalid_brep_is_reported(gyroid):
     check, failures = _check_shape(BRepBuilderAPI_MakeSolid(shell).Solid(), spec)
     assert not check.valid and failures[0] == "BRepCheck invalid"
     assert _check_shape(result.shape.wrapped, spec)[1] == []
+
+
+def test_two_solids_are_a_failure_named_by_their_count(gyroid, tmp_path):
+    """Issue 40 item 12: a file of two solids printed a porosity of -95 and did not list the
+    solid count among the failures. Here the cell and a copy of it in the same place."""
+    from OCP.TopoDS import TopoDS_Compound
+
+    spec, result, _ = gyroid
+    compound = TopoDS_Compound()
+    builder = BRep_Builder()
+    builder.MakeCompound(compound)
+    builder.Add(compound, result.shape.wrapped)
+    builder.Add(compound, result.shape.wrapped.Reversed().Reversed())
+    path = tmp_path / "two.step"
+    export_step(compound, path, spec.describe())
+    rep = check_step(path, spec_for_file(path)).report()
+    assert rep["solids"] == 2 and "2 solids, not 1" in rep["failures"]

@@ -237,3 +237,38 @@ def test_the_memory_estimate_is_within_2x_of_the_measured_peak(argv, model, spec
                                   env=user_environment())
     assert r.returncode == 0, r.stderr
     assert 0.5 < estimate / peak < 2.0, (estimate, peak)
+
+
+# --- issue 40: the newer commands held to the same standard ----------------------------------
+@pytest.mark.parametrize("old,new,message", [
+    ("'porosity=0.7'", "'porosity=0.6'", "porosity=0.6 but its level=0.4639147142 gives porosity 0.7"),
+    ("'porosity=0.7'", "'porosity=nan'", "bad porosity='nan'"),
+    ("'porosity=0.7'", "'porosity=abc'", "bad porosity='abc'"),
+    ("'volume_fraction=0.3'", "'volume_fraction=0.35'", "volume_fraction=0.35 but its level"),
+    ("'equation=sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)'", "'equation=cos(X)+cos(Y)+cos(Z)'",
+     "equation=cos(X)+cos(Y)+cos(Z) is not the gyroid's"),
+])
+def test_check_refuses_a_header_that_contradicts_itself(old, new, message, tmp_path, capsys):
+    """Item 3: only the level was read; the rest of the header could say anything."""
+    bad = tmp_path / "contradicts.step"
+    text = SAMPLE.read_text()
+    assert old in text
+    bad.write_text(text.replace(old, new))
+    err = one_line(capsys, 2, ["check", str(bad), "-q"])
+    assert message in err and str(bad) in err
+
+
+def test_check_accepts_the_header_it_wrote_with_spacing_changed(tmp_path, capsys):
+    """The equation beside a built-in surface is compared as an expression, not byte for byte."""
+    ok = tmp_path / "spaced.step"
+    ok.write_text(SAMPLE.read_text().replace("sin(X)*cos(Y) + sin(Z)*cos(X)", "sin(X)*cos(Y)+sin(Z)*cos(X)"))
+    assert cli.main(["check", str(ok), "-q"]) == 0, capsys.readouterr()
+
+
+@pytest.mark.parametrize("content", ["", "these are notes\n"])
+def test_check_of_a_file_that_is_not_step_says_so(content, tmp_path, capsys):
+    """Item 12: an empty or text .step was said to have "no tpms-cad header"."""
+    bad = tmp_path / "notes.step"
+    bad.write_text(content)
+    err = one_line(capsys, 2, ["check", str(bad), "-q"])
+    assert "is not a readable STEP file" in err and "header" not in err

@@ -7,6 +7,7 @@ that is not a cap on the lattice box, planar facets included.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 
@@ -114,9 +115,47 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
     }
 
 
+STEP_MAGIC = b"ISO-10303-21;"
+HEADER_FRACTION_ERROR = 1e-3  # a header's porosity against its level's: 10-digit values agree far closer
+
+
+def _not_step(path) -> InputError | None:
+    """The error for a file that cannot be STEP (ISO 10303-21 opens with its magic line), or None."""
+    with open(path, "rb") as fh:
+        head = fh.read(64).lstrip(b"\xef\xbb\xbf \t\r\n")
+    return None if head.startswith(STEP_MAGIC) else InputError(f"'{path}' is not a readable STEP file")
+
+
+def _contradictions(path, h: dict, spec: LatticeSpec, from_level: bool, from_type: bool) -> None:
+    """Refuse a header whose claims disagree with what the spec was made from (the level, the
+    surface): a porosity or volume fraction that is not the level's, or not a number; an
+    equation beside a built-in surface that is not its expression."""
+    said = f"'{path}' has a tpms-cad header that contradicts itself"
+    if from_type and spec.surface.name != "custom" and "equation" in h:
+        if "".join(h["equation"].split()) != "".join(spec.surface.expression.split()):
+            raise InputError(f"{said}: equation={h['equation']} is not the {spec.surface.name}'s "
+                             f"({spec.surface.expression}) beside surface={h['surface']}")
+    if not from_level:
+        return
+    for key, level_says in (("porosity", spec.porosity), ("volume_fraction", spec.volume_fraction)):
+        if key not in h:
+            continue
+        claim = _header_number(path, h, key)
+        if not (math.isfinite(claim) and 0.0 <= claim <= 1.0):
+            raise InputError(f"'{path}' has a tpms-cad header with a bad {key}={h[key]!r} (a number from 0 to 1); "
+                             "give the porosity or level yourself")
+        if abs(claim - level_says) > HEADER_FRACTION_ERROR:
+            raise InputError(f"{said}: {key}={h[key]} but its level={h['level']} gives "
+                             f"{key.replace('_', ' ')} {level_says:.4g} (give the porosity or level yourself)")
+
+
 def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
-    """The spec to check against: what the user gave, the rest from the file's header."""
+    """The spec to check against: what the user gave, the rest from the file's header (which
+    must agree with itself where it is used)."""
     require_file(path)
+    not_step = _not_step(path)
+    if not_step:
+        raise not_step
     args = {k: v for k, v in given.items() if v is not None}
     header = header_spec_arguments(path)
     if "porosity" in args:
@@ -131,11 +170,16 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
     if "porosity" not in merged and "level" not in merged:
         raise InputError("say what the file should be: its porosity or level")
     try:
-        return make_spec(merged.pop("type", None), **merged)
+        spec = make_spec(merged.pop("type", None), **merged)
     except InputError as exc:
         if exc.param in args or exc.param not in header:
             raise
         raise InputError(f"the header of '{path}' is not a valid lattice: {exc}") from None
+    if header:
+        _contradictions(path, read_step_parameters(path), spec,
+                        from_level="porosity" not in args and "level" not in args,
+                        from_type="type" not in args and "equation" not in args)
+    return spec
 
 
 def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:
@@ -172,6 +216,8 @@ def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: f
     box = bounding_box(shape, 0.02 * spec.cell_size)
     failures = judge(check, spec.tolerance, spec.box_volume, spec.volume_fraction, max_fraction_error,
                      extra_volume=spec.plates_volume)
+    if check.solids > 1:  # a lattice is one solid; more (a copy, a stray body) also mislead the volume
+        failures.append(f"{check.solids} solids, not 1")
     mismatch = box_mismatch(box, spec)
     if mismatch:
         failures.append(mismatch)
