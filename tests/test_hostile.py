@@ -265,6 +265,15 @@ def test_check_accepts_the_header_it_wrote_with_spacing_changed(tmp_path, capsys
     assert cli.main(["check", str(ok), "-q"]) == 0, capsys.readouterr()
 
 
+@pytest.mark.parametrize("limit", ["-5", "0", "nan", "inf", "lots"])
+def test_a_memory_limit_outside_its_range_is_one_line(limit, tmp_path, capsys, monkeypatch):
+    """Item 12: -5 was taken as a limit (every run refused as needing more than -4.66e-09 GiB)."""
+    monkeypatch.setenv("TPMS_CAD_MEMORY_LIMIT", limit)
+    err = one_line(capsys, 2, ["unitcell", "-t", "G", "--porosity", "0.7", "-o", str(tmp_path / "x.step"), "-q"])
+    assert "TPMS_CAD_MEMORY_LIMIT must be a number of bytes above 0" in err and repr(limit) in err
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("content", ["", "these are notes\n"])
 def test_check_of_a_file_that_is_not_step_says_so(content, tmp_path, capsys):
     """Item 12: an empty or text .step was said to have "no tpms-cad header"."""

@@ -8,6 +8,7 @@ compares every estimate with its measured peak.
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -38,9 +39,12 @@ def memory_limit() -> float:
     text = os.environ.get(LIMIT_ENV)
     if text:
         try:
-            return float(text)
+            limit = float(text)
         except ValueError:
-            raise InputError(f"{LIMIT_ENV} must be a number of bytes, got {text!r}") from None
+            limit = math.nan
+        if not (math.isfinite(limit) and limit > 0):
+            raise InputError(f"{LIMIT_ENV} must be a number of bytes above 0 (e.g. 8e9 for 8 GB), got {text!r}")
+        return limit
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
