@@ -274,6 +274,15 @@ def test_a_memory_limit_outside_its_range_is_one_line(limit, tmp_path, capsys, m
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("output", ["plug.step", "plug.stl"])
+def test_fill_past_the_memory_limit_is_refused_with_the_estimate(output, tmp_path, capsys, monkeypatch):
+    """Item 6: unitcell and fea refused, fill wrote its file."""
+    monkeypatch.setenv("TPMS_CAD_MEMORY_LIMIT", "1")
+    err = one_line(capsys, 2, ["fill", "--cylinder", "4", "3", "--cell-size", "2", "-o", str(tmp_path / output), "-q"])
+    assert "needs about" in err and "GiB available" in err and "--force" in err and "fill" in err
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("content", ["", "these are notes\n"])
 def test_check_of_a_file_that_is_not_step_says_so(content, tmp_path, capsys):
     """Item 12: an empty or text .step was said to have "no tpms-cad header"."""

@@ -91,11 +91,11 @@ def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, le
             cell_size in mm (default 1, or the field's period).
         skin: wall thickness in mm inside the body's surface (0: the lattice is open at the cut).
         origin: where a cell corner sits (default: the lattice is centred on the body's box).
-        force: return a body that failed its checks.
+        force: return a body that failed its checks, and run past the memory estimate.
     Returns:
         build123d Solid.
     Raises:
-        InputError: bad input (the message names it). ValidationError: the result failed its
+        InputError: bad input (the message names it), or a memory estimate above what is available. ValidationError: the result failed its
         checks and force is False.
     """
     from build123d import Solid
@@ -105,7 +105,7 @@ def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, le
 
     plan = plan_fill(from_any(body), None if field is not None else type, porosity=porosity, level=level,
                      network=network, cell_size=cell_size, tolerance=tolerance, equation=equation, field=field,
-                     skin=skin, origin=origin)
+                     skin=skin, origin=origin, memory_force=force)
     result = build_fill(plan, force=force)
     failed = result.failures()
     if failed and not force:

@@ -23,6 +23,7 @@ STL_BASE_BYTES = 200e6  # Python, numpy, scikit-image, trimesh loaded
 STL_BYTES_PER_TRIANGLE = 1.1e3  # marching cubes, trimesh's processing and splitting, STL bytes
 BREP_BASE_BYTES = 400e6  # OCC loaded, one cell's skeleton and fits
 BREP_BYTES_PER_CELL = 18e6  # a cell's OCC faces, pcurves, check triangulation; its STEP text, made beside the checks
+FILL_BYTES_PER_SAMPLE = 64.0  # an STL fill's grid: float64 body distance and phi, EDT work arrays for mesh bodies
 GMSH_BASE_BYTES = 385e6  # gmsh and OCC loaded, the STEP imported
 GMSH_BYTES_PER_TET = 0.8e3  # gmsh's tets with their nodes, qualities, the written file
 GMSH_BYTES_PER_TRIANGLE = 1e3  # the surface mesh the volume is grown from
@@ -92,6 +93,20 @@ def stl_memory(spec: LatticeSpec, resolution: int) -> float:
 def brep_memory(spec: LatticeSpec) -> float:
     """Peak bytes of `unitcell` / `lattice`: the cell's fit, then per cell of the lattice."""
     return BREP_BASE_BYTES + BREP_BYTES_PER_CELL * float(np.prod(spec.cells))
+
+
+def fill_brep_memory(spec: LatticeSpec) -> float:
+    """Peak bytes of a B-rep `fill`, at least: the covering lattice's build (spec.cells over the
+    body's box), as brep_memory; the booleans work on its boundary cells and the body's faces."""
+    return brep_memory(spec)
+
+
+def fill_stl_memory(spec: LatticeSpec, resolution: int, samples: float, cells: float) -> float:
+    """Peak bytes of an STL `fill`: its grid of `samples` points (the body's distance, the
+    field, the distance transform's work arrays for a mesh body) and the triangles of the
+    lattice in `cells` cells' worth of the body's box."""
+    triangles = _triangles_per_cell(spec, resolution) * cells
+    return STL_BASE_BYTES + FILL_BYTES_PER_SAMPLE * samples + STL_BYTES_PER_TRIANGLE * triangles
 
 
 def tet_memory(solid_volume: float, size: float, triangles: float) -> float:

@@ -89,7 +89,7 @@ def cmd_fill(args: argparse.Namespace) -> int:
     progress.step("reading the body")
     plan = plan_fill(_body(args), kind, porosity=porosity, level=args.level, network=args.network,
                      cell_size=args.cell_size, tolerance=args.tolerance, equation=args.equation, skin=args.skin,
-                     origin=args.origin, stl_resolution=args.resolution if as_stl else None,
+                     origin=args.origin, stl_resolution=args.resolution if as_stl else None, memory_force=args.force,
                      **({} if args.max_faces is None else {"max_faces": args.max_faces}))
     if as_stl:
         return _fill_stl(args, plan, progress)

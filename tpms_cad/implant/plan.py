@@ -51,10 +51,12 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
               level: float | None = None, network: str = "sheet", cell_size: float | None = None,
               tolerance: float | None = None, equation: str | None = None, field=None, skin: float = 0.0,
               origin: tuple[float, float, float] | None = None, max_faces: int = MAX_FILL_FACES,
-              stl_resolution: int | None = None) -> FillPlan:
+              stl_resolution: int | None = None, memory_force: bool = False) -> FillPlan:
     """Check every input and size the covering lattice; refuse what cannot be built well.
-    stl_resolution: plan an STL (samples per cell edge) instead of a B-rep."""
+    stl_resolution: plan an STL (samples per cell edge) instead of a B-rep. A fill whose
+    memory estimate (budget) exceeds what is available is refused unless memory_force."""
     from ..brep.cells import build_skeleton
+    from ..budget import check_memory, fill_brep_memory, fill_stl_memory
 
     lo, hi = body.bounds()
     extent = hi - lo
@@ -74,9 +76,13 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
     corner, cells = lattice_box(lo, hi, cell_size, origin, covering_margin(skin, cell_size))
     if stl_resolution is not None:  # the cell count is the B-rep's business; the grid is the mesh's
         from ..mesh.capped import check_resolution
-        from .implicit import check_grid
+        from .implicit import check_grid, grid_axes
 
-        check_grid(lo, hi, cell_size / check_resolution(stl_resolution), stl_resolution)
+        h = cell_size / check_resolution(stl_resolution)
+        check_grid(lo, hi, h, stl_resolution)
+        samples = math.prod(len(a) for a in grid_axes(lo, hi, h))
+        check_memory(fill_stl_memory(cell, stl_resolution, samples, float(np.prod(extent / cell_size))),
+                     f"an STL fill of {body.name} at resolution {stl_resolution}", memory_force)
         return FillPlan(body, cell, corner, skin, 0, origin is not None)
     if skin and body.inset is None:
         raise InputError(f"{body.name} is a triangle mesh: a skin on it is made in STL output (-o part.stl); "
@@ -87,6 +93,8 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
                          f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
                          param="cell_size")
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
+    check_memory(fill_brep_memory(spec), f"a fill of {body.name} with {spec.cells_label} cells of {cell_size:g} mm",
+                 memory_force)
     skeleton = build_skeleton(spec)
     per_cell = len(skeleton.charts) + 6
     estimate = per_cell * math.prod(cells)
