@@ -283,6 +283,13 @@ def test_fill_past_the_memory_limit_is_refused_with_the_estimate(output, tmp_pat
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("size", ["0", "nan", "-1", "inf"])
+def test_fea_element_size_is_checked_up_front(size, capsys):
+    """Item 8: 0 was a ZeroDivisionError, nan a ValueError traceback."""
+    err = one_line(capsys, 2, ["fea", str(SAMPLE), "--size", size, "-q"])
+    assert "--size must be a positive length in mm" in err
+
+
 @pytest.mark.parametrize("content", ["", "these are notes\n"])
 def test_check_of_a_file_that_is_not_step_says_so(content, tmp_path, capsys):
     """Item 12: an empty or text .step was said to have "no tpms-cad header"."""

@@ -106,9 +106,10 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
     Quadratic tets that fail the SICN bar curved are straightened (mesh.tets.tet_mesh's straighten;
     result.straight_sided) before giving up. force: solve on a mesh below the quality bar, and
     past the memory estimates."""
-    from ..mesh.tets import tet_mesh
+    from ..mesh.tets import check_element_size, tet_mesh
 
     _check_strain(strain)
+    check_element_size(size)
     progress = progress or Progress.quiet()
     curvature = curvature_elements(size, cell_size)
     t0 = time.perf_counter()

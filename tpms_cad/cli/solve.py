@@ -17,8 +17,10 @@ def cmd_fea(args: argparse.Namespace) -> int:
     import tempfile
 
     from ..analysis.fea import compress_step, material
+    from ..mesh.tets import check_element_size
 
     E, nu = material(args.material, args.youngs, args.poisson)
+    check_element_size(args.size)  # before a lattice is built for it
     if args.vtu:
         check_outputs(vtu=args.vtu)
     progress = progress_for(args)

@@ -204,6 +204,13 @@ def _gmsh_step(what: str, step) -> None:
         raise ValidationError(f"gmsh could not mesh {what} ({' '.join(str(exc).split())}); nothing written") from None
 
 
+def check_element_size(size: float | None) -> float | None:
+    """The largest element size in mm (None: the default), refused unless finite and above 0."""
+    if size is not None and not (np.isfinite(size) and size > 0):
+        raise InputError(f"size must be a positive length in mm, got {size:g}", param="size")
+    return size
+
+
 def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: float | None = None,
              order: int = 1, cell_size: float | None = None, curvature: int = CURVATURE_ELEMENTS,
              min_sicn: float = MIN_SICN,
@@ -245,8 +252,7 @@ def tet_mesh(step_path: str | os.PathLike, output: str | os.PathLike, size: floa
         raise InputError(f"a compression deck is an Abaqus .inp; '{out}' is not")
     if order not in GMSH_TET:
         raise InputError(f"--order must be 1 or 2, got {order}")
-    if size is not None and not (np.isfinite(size) and size > 0):
-        raise InputError(f"size must be a positive length in mm, got {size:g}", param="size")
+    check_element_size(size)
     if cell_size is not None and not (np.isfinite(cell_size) and cell_size > 0):
         raise InputError(f"cell_size must be a positive length in mm, got {cell_size:g}", param="cell_size")
     times: dict[str, float] = {}
