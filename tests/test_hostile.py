@@ -290,6 +290,27 @@ def test_fea_element_size_is_checked_up_front(size, capsys):
     assert "--size must be a positive length in mm" in err
 
 
+def test_study_refuses_a_scheduler_that_is_not_an_address(tmp_path, capsys):
+    """Item 9: a ValueError traceback from Dask."""
+    err = one_line(capsys, 2, ["study", "--types", "G", "--porosity", "0.7", "--scheduler", "nonsense",
+                               "--out", str(tmp_path / "s")], seconds=3)
+    assert "--scheduler must be" in err and "tcp://host:port" in err and "'nonsense'" in err
+    assert not (tmp_path / "s").exists()
+
+
+def test_study_gives_up_on_a_scheduler_nobody_answers_within_seconds(tmp_path, capsys):
+    """Item 9: 31 s, then an OSError traceback and an empty output folder."""
+    import socket
+
+    with socket.socket() as s:  # a port on this machine that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    err = one_line(capsys, 2, ["study", "--types", "G", "--porosity", "0.7", "--scheduler", f"tcp://127.0.0.1:{port}",
+                               "--out", str(tmp_path / "s")], seconds=15)
+    assert f"tcp://127.0.0.1:{port}" in err and "no Dask scheduler answered" in err
+    assert not (tmp_path / "s").exists()
+
+
 @pytest.mark.parametrize("content", ["", "these are notes\n"])
 def test_check_of_a_file_that_is_not_step_says_so(content, tmp_path, capsys):
     """Item 12: an empty or text .step was said to have "no tpms-cad header"."""

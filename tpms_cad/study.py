@@ -12,10 +12,13 @@ import csv
 import io
 import json
 import os
+import re
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
+from .errors import InputError
 from .io.files import atomic_output
 from .progress import Progress
 
@@ -24,6 +27,9 @@ COLUMNS = ["type", "porosity", "level", "status", "valid", "faces", "volume_frac
            "wall_thickness_mean_mm", "pore_size_max_mm", "pore_size_mean_mm", "void_interconnected",
            "biomedical_verdict", "relative_density", "e_eff_mpa", "e_ratio", "von_mises_max_mpa",
            "von_mises_p99_mpa", "seconds", "error"]
+# a Dask scheduler's address: [scheme://]host:port (distributed's comm schemes a command line can reach)
+SCHEDULER_ADDRESS = re.compile(r"^(?:(?:tcp|tls|ucx|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(\d{1,5})$")
+SCHEDULER_TIMEOUT = 5.0  # s to connect; distributed's default of 30 s made a wrong address look like a hang
 PLOTTED = [("surface_to_volume_per_mm", "surface / volume (1/mm)"), ("wall_thickness_mean_mm", "mean wall (mm)"),
            ("pore_size_mean_mm", "mean pore (mm)"), ("level", "level constant c")]
 
@@ -119,7 +125,6 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
     came from."""
     progress = progress or Progress.quiet()
     folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
     records: dict[Case, dict] = {}
     todo = []
     for case in cases:
@@ -128,9 +133,13 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
             records[case] = {**done, "skipped": True}
         else:
             todo.append(case)
-    with progress.bar(f"study ({len(records)} done before)", total=len(todo)) as bar:
-        if scheduler is not None and todo:
-            for case, record in _on_dask(scheduler, todo, folder):
+    with ExitStack() as stack:
+        # connected before the folder is made: a scheduler nobody answers leaves nothing behind
+        client = stack.enter_context(connect(scheduler)) if scheduler is not None and todo else None
+        folder.mkdir(parents=True, exist_ok=True)
+        bar = stack.enter_context(progress.bar(f"study ({len(records)} done before)", total=len(todo)))
+        if client is not None:
+            for case, record in _on_dask(client, todo, folder):
                 records[case] = record
                 bar.update()
         elif jobs > 1 and len(todo) > 1:
@@ -155,16 +164,35 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
     return rows
 
 
-def _on_dask(address: str, todo: list[Case], folder: Path):
+def check_scheduler(address: str) -> str:
+    """A Dask scheduler's address as given, refused (InputError) unless it is [scheme://]host:port."""
+    m = SCHEDULER_ADDRESS.match(address) if isinstance(address, str) else None
+    if m is None or not 1 <= int(m.group(1)) <= 65535:
+        raise InputError(f"scheduler must be a Dask scheduler's address, tcp://host:port (or tls://, ucx://, ws://, "
+                         f"wss://; port 1 to 65535), got {address!r}", param="scheduler")
+    return address
+
+
+def connect(address: str, timeout: float = SCHEDULER_TIMEOUT):
+    """A distributed.Client of the scheduler at address; an InputError if none answers within timeout s."""
+    from distributed import Client
+
+    check_scheduler(address)
+    try:
+        return Client(address, timeout=timeout)
+    except OSError:  # distributed's "Timed out trying to connect", refused connections included
+        raise InputError(f"scheduler {address}: no Dask scheduler answered within {timeout:g} s (is it running, "
+                         "and is the address its own?)", param="scheduler") from None
+
+
+def _on_dask(client, todo: list[Case], folder: Path):
     """(case, record) as the cluster finishes them; run_case never raises, so neither does this
     for a failed case (a lost worker is Dask's to retry)."""
-    from distributed import Client
     from distributed import as_completed as finished
 
-    with Client(address) as client:
-        futures = {client.submit(run_case, c, str(folder), pure=False): c for c in todo}
-        for fut in finished(list(futures)):
-            yield futures[fut], fut.result()
+    futures = {client.submit(run_case, c, str(folder), pure=False): c for c in todo}
+    for fut in finished(list(futures)):
+        yield futures[fut], fut.result()
 
 
 def gibson_ashby(rows: list[dict]) -> dict[str, dict[str, float]]:

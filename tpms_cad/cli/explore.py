@@ -85,7 +85,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     from ..field.surfaces import get_surface
     from ..spec import check_cell_size
-    from ..study import Case, run_study
+    from ..study import Case, check_scheduler, run_study
 
     names = [get_surface(t).name for t in args.types]
     porosities = _porosities(args.porosity)
@@ -94,6 +94,8 @@ def cmd_study(args: argparse.Namespace) -> int:
     if not 1 <= args.jobs <= 64:
         raise InputError(f"--jobs must be from 1 to 64, got {args.jobs}")
     check_cell_size(args.cell_size)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out '{out}' is a file; give a folder")

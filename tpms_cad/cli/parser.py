@@ -181,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "von Mises; plots modulus against relative density with Gibson-Ashby fits (modulus.png)")
     p.add_argument("--jobs", type=int, default=max(1, os.cpu_count() or 1), help="parallel cases (default: all cores)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run the cases on this Dask cluster (e.g. tcp://host:8786) instead of local processes")
+                   help="run the cases on this Dask cluster, tcp://host:port (e.g. tcp://host:8786), instead of local "
+                   "processes; refused if it does not answer within 5 s")
     p.add_argument("--out", required=True, help="output folder")
     finish(p, cmd_study)
 
