@@ -97,7 +97,7 @@ def test_vtu_holds_displacement_and_von_mises(gyroid_direct):
 
 @pytest.mark.parametrize("args,message", [(["--strain", "0.5"], "strain must be in"),
                                           (["--material", "steel"], "unknown material 'steel'"),
-                                          (["--youngs", "1000"], "Poisson's ratio must be in"),
+                                          (["--youngs", "1000", "--poisson", "0.7"], "Poisson's ratio must be in"),
                                           (["--material", "316l", "--youngs", "1"], "not both")])
 def test_cli_refuses_bad_input_in_one_line(prism, args, message):
     out = run_cli("fea", prism[0], *args)

@@ -311,6 +311,41 @@ def test_study_gives_up_on_a_scheduler_nobody_answers_within_seconds(tmp_path, c
     assert not (tmp_path / "s").exists()
 
 
+@pytest.mark.parametrize("argv,message", [
+    (["fill", "--cylinder", "4", "3", "--resolution", "20", "-o", "{}/a.step"], "--resolution is for STL output"),
+    (["mesh", str(SAMPLE), "--material", "316l", "-o", "{}/m.inp"], "--material is for the compression deck"),
+    (["mesh", str(SAMPLE), "--youngs", "1000", "--poisson", "0.3", "-o", "{}/m.inp"], "--youngs is for the compression"),
+    (["fea", str(SAMPLE), "--youngs", "1000"], "--poisson is missing"),
+    (["fea", str(SAMPLE), "--poisson", "0.3"], "--youngs is missing"),
+    (["fill", "--cylinder", "4", "3", "-o", "{}/x.txt"], "must end in .step, .stp or .stl"),
+])
+def test_options_that_would_be_ignored_or_are_missing_are_named(argv, message, tmp_path, capsys):
+    """Items 11 and 12: options accepted and ignored, and messages that did not say what was wrong."""
+    err = one_line(capsys, 2, [a.format(tmp_path) for a in argv] + ["-q"])
+    assert message in err and "None" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fill_help_does_not_offer_cells(capsys):
+    """Item 11: fill sizes the lattice to the body and refuses --cells; its help listed it."""
+    with pytest.raises(SystemExit):
+        cli.main(["fill", "-h"])
+    out = capsys.readouterr().out
+    assert "--cells" not in out and "--cell-size" in out
+
+
+def test_fill_does_not_overwrite_its_own_body(tmp_path, capsys):
+    """Item 12: fill --body a.stl -o a.stl replaced the body with the fill."""
+    import trimesh
+
+    body = tmp_path / "a.stl"
+    trimesh.creation.box((4, 4, 4)).export(body)
+    before = body.read_bytes()
+    err = one_line(capsys, 2, ["fill", "--body", str(body), "--cell-size", "2", "-o", str(body), "-q"])
+    assert "is the body" in err and str(body) in err
+    assert body.read_bytes() == before
+
+
 @pytest.mark.parametrize("content", ["", "these are notes\n"])
 def test_check_of_a_file_that_is_not_step_says_so(content, tmp_path, capsys):
     """Item 12: an empty or text .step was said to have "no tpms-cad header"."""

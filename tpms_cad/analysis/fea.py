@@ -75,6 +75,12 @@ def material(name: str | None = None, youngs: float | None = None, poisson: floa
         return MATERIALS[key]
     if name is not None:
         raise InputError("give a material name or E and nu, not both")
+    if poisson is None:
+        raise InputError("poisson is missing: Young's modulus is given, and a material needs Poisson's ratio "
+                         "with it (from -1 to 0.5, e.g. 0.3)", param="poisson")
+    if youngs is None:
+        raise InputError("youngs is missing: Poisson's ratio is given, and a material needs Young's modulus "
+                         "with it (a positive number of MPa, e.g. 110000)", param="youngs")
     if youngs is None or not (np.isfinite(youngs) and youngs > 0):
         raise InputError(f"Young's modulus must be a positive number of MPa, got {youngs}")
     if poisson is None or not (np.isfinite(poisson) and -1.0 < poisson < 0.5):

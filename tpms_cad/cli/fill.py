@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+from pathlib import Path
 
 from ..errors import InputError
-from ..io.files import check_outputs
+from ..io.files import SUFFIXES, check_outputs
 from .make import print_mesh
 from .options import DEFAULT_POROSITY, DEFAULT_TYPE, progress_for
+
+DEFAULT_RESOLUTION = 48  # an STL fill's samples per cell edge
 
 
 def add_fill_arguments(p: argparse.ArgumentParser) -> None:
@@ -25,8 +29,8 @@ def add_fill_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--origin", type=float, nargs=3, metavar=("X", "Y", "Z"),
                    help="where a cell corner of the lattice sits, to shift its phase against the body "
                    "(default: the lattice centred on the body's bounding box)")
-    p.add_argument("--resolution", type=int, default=48,
-                   help="STL output (-o part.stl): samples per cell edge, 8..400 (default 48)")
+    p.add_argument("--resolution", type=int, default=None,
+                   help=f"STL output (-o part.stl): samples per cell edge, 8..400 (default {DEFAULT_RESOLUTION})")
     p.add_argument("--max-faces", type=int, default=None, metavar="N",
                    help="refuse a fill whose estimated B-rep faces exceed N (default 60000: booleans on more "
                    "take minutes and gigabytes)")
@@ -58,6 +62,16 @@ def _fill_stl(args: argparse.Namespace, plan, progress) -> int:
     return 0
 
 
+def _not_the_body(body: str, outputs: list) -> None:
+    """Refuse an output that would replace the body it is filled from (the same file, also
+    through a link)."""
+    src = Path(body)
+    for out in outputs:
+        if out is not None and src.exists() and Path(out).exists() and os.path.samefile(src, out):
+            raise InputError(f"output '{out}' is the body --body '{body}': it would be overwritten by its own "
+                             "fill; give another output name")
+
+
 def _body(args: argparse.Namespace):
     from ..implant import bodies
 
@@ -74,13 +88,24 @@ def cmd_fill(args: argparse.Namespace) -> int:
     from ..api import write_outputs
     from ..implant.fill import build_fill, plan_fill
 
-    as_stl = str(args.output).lower().endswith(".stl")
+    suffix = Path(args.output).suffix.lower()
+    if suffix not in SUFFIXES["step"] + SUFFIXES["stl"]:
+        raise InputError(f"output '{args.output}' must end in {', '.join(SUFFIXES['step'])} or {SUFFIXES['stl'][0]} "
+                         "(STEP: a B-rep, by booleans; STL: a mesh, from the implicit field)")
+    as_stl = suffix in SUFFIXES["stl"]
     if as_stl:
         if args.mesh:
             raise InputError("--mesh tet-meshes a STEP output; give -o part.step")
         check_outputs(stl=args.output, report=args.report, preview=args.preview)
+        if args.resolution is None:
+            args.resolution = DEFAULT_RESOLUTION
     else:
+        if args.resolution is not None:
+            raise InputError("--resolution is for STL output (-o part.stl); a STEP fill is a B-rep, sized by "
+                             "--tolerance")
         check_outputs(step=args.output, report=args.report, mesh=args.mesh, preview=args.preview)
+    if args.body:
+        _not_the_body(args.body, [args.output, args.report, args.mesh, args.preview])
     if args.cells:
         raise InputError("fill sizes the lattice to the body; --cells is not used (give --cell-size)")
     progress = progress_for(args)

@@ -166,14 +166,20 @@ def cmd_mesh(args: argparse.Namespace) -> int:
                              "give --cell-size or --size") from None
     progress = progress_for(args)
     load = None
-    if args.deck:
+    if not args.deck:
+        given = [flag for flag in ("material", "youngs", "poisson", "strain") if getattr(args, flag) is not None]
+        if given:
+            raise InputError(f"--{given[0]} is for the compression deck (--deck compression -o job.inp); a mesh "
+                             "without a deck carries no material or load")
+    else:
         from ..analysis.fea import _check_strain, material
         from ..io.deck import Compression
 
         if Path(args.output).suffix.lower() != ".inp":
             raise InputError("--deck compression writes an Abaqus .inp; give -o job.inp")
-        _check_strain(args.strain)
-        load = Compression(*material(args.material, args.youngs, args.poisson), args.strain,
+        strain = 0.01 if args.strain is None else args.strain
+        _check_strain(strain)
+        load = Compression(*material(args.material, args.youngs, args.poisson), strain,
                            name=(args.material or "solid").upper())
     result = tet_mesh(args.file, args.output, size=args.size, order=args.order, cell_size=cell_size,
                       curvature=args.curvature, force=args.force, memory_force=args.force, progress=progress,

@@ -24,7 +24,9 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def add_spec_arguments(p: argparse.ArgumentParser) -> None:
+def add_spec_arguments(p: argparse.ArgumentParser, cells: bool = True) -> None:
+    """The structure options. cells=False: --cells is left out of the help (the command sizes
+    the lattice itself, and refuses it with its own message)."""
     g = p.add_argument_group("structure")
     g.add_argument("--type", "-t", help=f"surface type: {', '.join(SURFACE_NAMES)} "
                    f"(or P, G, D, I-WP, F-RD, L; case-insensitive; default {DEFAULT_TYPE})")
@@ -38,7 +40,7 @@ def add_spec_arguments(p: argparse.ArgumentParser) -> None:
     lv.add_argument("--level", type=float, help="level constant c instead of --porosity")
     g.add_argument("--cell-size", type=float, default=1.0, help="cell edge length in mm, 0.001 to 10000 (default 1)")
     g.add_argument("--cells", type=int, nargs="+", default=None, metavar="N",
-                   help="cells per axis: N or NX NY NZ (default 1)")
+                   help="cells per axis: N or NX NY NZ (default 1)" if cells else argparse.SUPPRESS)
 
 
 def progress_for(args: argparse.Namespace):

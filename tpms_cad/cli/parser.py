@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "one valid solid STEP, checked like a lattice (validity, free edges, deviation of the "
                        "lattice faces, cut faces on the body's surface). Floating pieces are dropped and reported.")
     add_fill_arguments(p)
-    add_spec_arguments(p)
+    add_spec_arguments(p, cells=False)
     p.add_argument("--tolerance", type=float, default=None,
                    help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
     add_body_outputs(p, output="output .step (B-rep, booleans) or .stl (from the implicit field, for printing)",
@@ -126,7 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--material", help="deck material: ti6al4v (110 GPa, 0.3; default) or 316l (193 GPa, 0.3)")
     p.add_argument("--youngs", type=float, help="deck Young's modulus in MPa (with --poisson)")
     p.add_argument("--poisson", type=float, help="deck Poisson's ratio (with --youngs)")
-    p.add_argument("--strain", type=float, default=0.01, help="deck compressive strain (default 0.01)")
+    p.add_argument("--strain", type=float, default=None, help="deck compressive strain (default 0.01)")
     p.add_argument("--force", action="store_true", help="write even if the quality check fails; run even if "
                    "the memory estimate exceeds the memory available")
     finish(p, cmd_mesh, json="print the report as JSON")
