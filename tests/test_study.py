@@ -94,3 +94,18 @@ def test_study_fea_on_a_dask_cluster(tmp_path):
     assert plt.imread(tmp_path / "modulus.png")[..., :3].std() > 0.01
     header = (tmp_path / "study.csv").read_text().splitlines()[0]
     assert "e_ratio" in header and "von_mises_max_mpa" in header
+
+
+def test_a_study_with_one_porosity_says_why_it_has_no_fit(tmp_path, monkeypatch):
+    """Issue 40 item 13: gibson_ashby.json was {} with no word of why."""
+    from tpms_cad import study
+
+    def fake_case(case, out):  # the FEA itself is tested elsewhere: here only what the study writes of it
+        return {"type": case.type, "porosity": case.porosity, "status": "ok", "relative_density": 0.3,
+                "e_ratio": 0.08, "level": 0.46}
+
+    monkeypatch.setattr(study, "run_case", fake_case)
+    study.run_study([study.Case("gyroid", 0.7, 1, 1.0, "sheet", False, fea=True)], tmp_path)
+    record = json.loads((tmp_path / "gibson_ashby.json").read_text())
+    assert record["gyroid"]["cases"] == 1 and "C" not in record["gyroid"]
+    assert "at least two porosities" in record["gyroid"]["note"]

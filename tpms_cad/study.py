@@ -160,7 +160,7 @@ def run_study(cases: list[Case], out: str | os.PathLike, jobs: int = 1,
         fits = gibson_ashby(rows)
         _plot_modulus(rows, fits, folder / "modulus.png")
         with atomic_output(folder / "gibson_ashby.json", "w") as fh:
-            json.dump(fits, fh, indent=2)
+            json.dump(fit_record(rows, fits), fh, indent=2)
     return rows
 
 
@@ -209,6 +209,19 @@ def gibson_ashby(rows: list[dict]) -> dict[str, dict[str, float]]:
             n, log_c = np.polyfit(rho, e, 1)
             fits[name] = {"C": float(np.exp(log_c)), "n": float(n), "cases": len(pts)}
     return fits
+
+
+def fit_record(rows: list[dict], fits: dict[str, dict[str, float]]) -> dict[str, dict]:
+    """gibson_ashby.json: every type's fit, or for a type without one its cases and why not."""
+    out: dict[str, dict] = {}
+    for name in dict.fromkeys(r["type"] for r in rows):
+        if name in fits:
+            out[name] = fits[name]
+        else:
+            n = sum(1 for r in rows if r["type"] == name and r.get("e_ratio") and r.get("relative_density"))
+            out[name] = {"cases": n, "note": f"no fit: E / E_s = C rho^n needs FEA results for at least two porosities; "
+                                             f"{name} has {n}"}
+    return out
 
 
 def _plot_modulus(rows: list[dict], fits: dict, path: Path) -> None:
