@@ -102,7 +102,7 @@ def test_a_study_with_one_porosity_says_why_it_has_no_fit(tmp_path, monkeypatch)
 
     def fake_case(case, out):  # the FEA itself is tested elsewhere: here only what the study writes of it
         return {"type": case.type, "porosity": case.porosity, "status": "ok", "relative_density": 0.3,
-                "e_ratio": 0.08, "level": 0.46}
+                "e_ratio": 0.08, "level": 0.46, "surface_to_volume_per_mm": 5.0}
 
     monkeypatch.setattr(study, "run_case", fake_case)
     study.run_study([study.Case("gyroid", 0.7, 1, 1.0, "sheet", False, fea=True)], tmp_path)
