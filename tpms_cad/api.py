@@ -95,8 +95,8 @@ def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, le
     Returns:
         build123d Solid.
     Raises:
-        InputError: bad input (the message names it), or a memory estimate above what is available. ValidationError: the result failed its
-        checks and force is False.
+        InputError: bad input (the message names it), or a memory estimate above what is
+        available (unless force). ValidationError: the result failed its checks and force is False.
     """
     from build123d import Solid
 

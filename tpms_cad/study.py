@@ -219,8 +219,8 @@ def fit_record(rows: list[dict], fits: dict[str, dict[str, float]]) -> dict[str,
             out[name] = fits[name]
         else:
             n = sum(1 for r in rows if r["type"] == name and r.get("e_ratio") and r.get("relative_density"))
-            out[name] = {"cases": n, "note": f"no fit: E / E_s = C rho^n needs FEA results for at least two porosities; "
-                                             f"{name} has {n}"}
+            note = f"no fit: E / E_s = C rho^n needs FEA results for at least two porosities; {name} has {n}"
+            out[name] = {"cases": n, "note": note}
     return out
 
 

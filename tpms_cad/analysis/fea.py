@@ -81,9 +81,9 @@ def material(name: str | None = None, youngs: float | None = None, poisson: floa
     if youngs is None:
         raise InputError("youngs is missing: Poisson's ratio is given, and a material needs Young's modulus "
                          "with it (a positive number of MPa, e.g. 110000)", param="youngs")
-    if youngs is None or not (np.isfinite(youngs) and youngs > 0):
+    if not (np.isfinite(youngs) and youngs > 0):
         raise InputError(f"Young's modulus must be a positive number of MPa, got {youngs}")
-    if poisson is None or not (np.isfinite(poisson) and -1.0 < poisson < 0.5):
+    if not (np.isfinite(poisson) and -1.0 < poisson < 0.5):
         raise InputError(f"Poisson's ratio must be in (-1, 0.5), got {poisson}")
     return float(youngs), float(poisson)
 

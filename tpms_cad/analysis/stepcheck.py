@@ -119,11 +119,13 @@ STEP_MAGIC = b"ISO-10303-21;"
 HEADER_FRACTION_ERROR = 1e-3  # a header's porosity against its level's: 10-digit values agree far closer
 
 
-def _not_step(path) -> InputError | None:
-    """The error for a file that cannot be STEP (ISO 10303-21 opens with its magic line), or None."""
+def _looks_like_step(path) -> bool:
+    """Whether the file opens as ISO 10303-21 does (its magic line; a byte-order mark or white
+    space before it allowed). Only asked where no header says what the file is: OCCT's
+    reader, which reads the whole file, has the last word."""
     with open(path, "rb") as fh:
-        head = fh.read(64).lstrip(b"\xef\xbb\xbf \t\r\n")
-    return None if head.startswith(STEP_MAGIC) else InputError(f"'{path}' is not a readable STEP file")
+        head = fh.read(256).lstrip(b"\xef\xbb\xbf \t\r\n")
+    return head.startswith(STEP_MAGIC)
 
 
 def _contradictions(path, h: dict, spec: LatticeSpec, from_level: bool, from_type: bool) -> None:
@@ -153,9 +155,6 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
     """The spec to check against: what the user gave, the rest from the file's header (which
     must agree with itself where it is used)."""
     require_file(path)
-    not_step = _not_step(path)
-    if not_step:
-        raise not_step
     args = {k: v for k, v in given.items() if v is not None}
     header = header_spec_arguments(path)
     if "porosity" in args:
@@ -165,6 +164,8 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
         header.pop("equation", None)
     merged = {**header, **args}
     if "type" not in merged and "equation" not in merged:
+        if not _looks_like_step(path):  # an empty or text file: not "a STEP file without our header"
+            raise InputError(f"'{path}' is not a readable STEP file")
         raise InputError(f"'{path}' has no tpms-cad header; say what it should be: the type (or an "
                          "equation) and the porosity or level (and the cell size and cells)")
     if "porosity" not in merged and "level" not in merged:

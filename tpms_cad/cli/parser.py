@@ -84,8 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tolerance", type=float, default=None,
                    help="max deviation from the level surfaces in mm (default 0.001 x cell size)")
     add_body_outputs(p, output="output .step (B-rep, booleans) or .stl (from the implicit field, for printing)",
-                     preview="also write a shaded PNG render", force="write even if the checks fail (flagged in the file); run even if "
-                     "the memory estimate exceeds the memory available")
+                     preview="also write a shaded PNG render",
+                     force="write even if the checks fail (flagged in the file); run even if the memory estimate "
+                     "exceeds the memory available")
     finish(p, cmd_fill)
 
     p = sub.add_parser("check", help="check any STEP: validity, free edges, porosity, deviation",
