@@ -237,3 +237,119 @@ def test_the_memory_estimate_is_within_2x_of_the_measured_peak(argv, model, spec
                                   env=user_environment())
     assert r.returncode == 0, r.stderr
     assert 0.5 < estimate / peak < 2.0, (estimate, peak)
+
+
+# --- issue 40: the newer commands held to the same standard ----------------------------------
+@pytest.mark.parametrize("old,new,message", [
+    ("'porosity=0.7'", "'porosity=0.6'", "porosity=0.6 but its level=0.4639147142 gives porosity 0.7"),
+    ("'porosity=0.7'", "'porosity=nan'", "bad porosity='nan'"),
+    ("'porosity=0.7'", "'porosity=abc'", "bad porosity='abc'"),
+    ("'volume_fraction=0.3'", "'volume_fraction=0.35'", "volume_fraction=0.35 but its level"),
+    ("'equation=sin(X)*cos(Y) + sin(Z)*cos(X) + sin(Y)*cos(Z)'", "'equation=cos(X)+cos(Y)+cos(Z)'",
+     "equation=cos(X)+cos(Y)+cos(Z) is not the gyroid's"),
+])
+def test_check_refuses_a_header_that_contradicts_itself(old, new, message, tmp_path, capsys):
+    """Item 3: only the level was read; the rest of the header could say anything."""
+    bad = tmp_path / "contradicts.step"
+    text = SAMPLE.read_text()
+    assert old in text
+    bad.write_text(text.replace(old, new))
+    err = one_line(capsys, 2, ["check", str(bad), "-q"])
+    assert message in err and str(bad) in err
+
+
+def test_check_accepts_the_header_it_wrote_with_spacing_changed(tmp_path, capsys):
+    """The equation beside a built-in surface is compared as an expression, not byte for byte."""
+    ok = tmp_path / "spaced.step"
+    ok.write_text(SAMPLE.read_text().replace("sin(X)*cos(Y) + sin(Z)*cos(X)", "sin(X)*cos(Y)+sin(Z)*cos(X)"))
+    assert cli.main(["check", str(ok), "-q"]) == 0, capsys.readouterr()
+
+
+@pytest.mark.parametrize("limit", ["-5", "0", "nan", "inf", "lots"])
+def test_a_memory_limit_outside_its_range_is_one_line(limit, tmp_path, capsys, monkeypatch):
+    """Item 12: -5 was taken as a limit (every run refused as needing more than -4.66e-09 GiB)."""
+    monkeypatch.setenv("TPMS_CAD_MEMORY_LIMIT", limit)
+    err = one_line(capsys, 2, ["unitcell", "-t", "G", "--porosity", "0.7", "-o", str(tmp_path / "x.step"), "-q"])
+    assert "TPMS_CAD_MEMORY_LIMIT must be a number of bytes above 0" in err and repr(limit) in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("output", ["plug.step", "plug.stl"])
+def test_fill_past_the_memory_limit_is_refused_with_the_estimate(output, tmp_path, capsys, monkeypatch):
+    """Item 6: unitcell and fea refused, fill wrote its file."""
+    monkeypatch.setenv("TPMS_CAD_MEMORY_LIMIT", "1")
+    err = one_line(capsys, 2, ["fill", "--cylinder", "4", "3", "--cell-size", "2", "-o", str(tmp_path / output), "-q"])
+    assert "needs about" in err and "GiB available" in err and "--force" in err and "fill" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("size", ["0", "nan", "-1", "inf"])
+def test_fea_element_size_is_checked_up_front(size, capsys):
+    """Item 8: 0 was a ZeroDivisionError, nan a ValueError traceback."""
+    err = one_line(capsys, 2, ["fea", str(SAMPLE), "--size", size, "-q"])
+    assert "--size must be a positive length in mm" in err
+
+
+def test_study_refuses_a_scheduler_that_is_not_an_address(tmp_path, capsys):
+    """Item 9: a ValueError traceback from Dask."""
+    err = one_line(capsys, 2, ["study", "--types", "G", "--porosity", "0.7", "--scheduler", "nonsense",
+                               "--out", str(tmp_path / "s")], seconds=3)
+    assert "--scheduler must be" in err and "tcp://host:port" in err and "'nonsense'" in err
+    assert not (tmp_path / "s").exists()
+
+
+def test_study_gives_up_on_a_scheduler_nobody_answers_within_seconds(tmp_path, capsys):
+    """Item 9: 31 s, then an OSError traceback and an empty output folder."""
+    import socket
+
+    with socket.socket() as s:  # a port on this machine that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    err = one_line(capsys, 2, ["study", "--types", "G", "--porosity", "0.7", "--scheduler", f"tcp://127.0.0.1:{port}",
+                               "--out", str(tmp_path / "s")], seconds=15)
+    assert f"tcp://127.0.0.1:{port}" in err and "no Dask scheduler answered" in err
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["fill", "--cylinder", "4", "3", "--resolution", "20", "-o", "{}/a.step"], "--resolution is for STL output"),
+    (["mesh", str(SAMPLE), "--material", "316l", "-o", "{}/m.inp"], "--material is for the compression deck"),
+    (["mesh", str(SAMPLE), "--youngs", "1000", "--poisson", "0.3", "-o", "{}/m.inp"], "--youngs is for the compression"),
+    (["fea", str(SAMPLE), "--youngs", "1000"], "--poisson is missing"),
+    (["fea", str(SAMPLE), "--poisson", "0.3"], "--youngs is missing"),
+    (["fill", "--cylinder", "4", "3", "-o", "{}/x.txt"], "must end in .step, .stp or .stl"),
+])
+def test_options_that_would_be_ignored_or_are_missing_are_named(argv, message, tmp_path, capsys):
+    """Items 11 and 12: options accepted and ignored, and messages that did not say what was wrong."""
+    err = one_line(capsys, 2, [a.format(tmp_path) for a in argv] + ["-q"])
+    assert message in err and "None" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fill_help_does_not_offer_cells(capsys):
+    """Item 11: fill sizes the lattice to the body and refuses --cells; its help listed it."""
+    with pytest.raises(SystemExit):
+        cli.main(["fill", "-h"])
+    out = capsys.readouterr().out
+    assert "--cells" not in out and "--cell-size" in out
+
+
+def test_fill_does_not_overwrite_its_own_body(tmp_path, capsys):
+    """Item 12: fill --body a.stl -o a.stl replaced the body with the fill."""
+    import trimesh
+
+    body = tmp_path / "a.stl"
+    trimesh.creation.box((4, 4, 4)).export(body)
+    before = body.read_bytes()
+    err = one_line(capsys, 2, ["fill", "--body", str(body), "--cell-size", "2", "-o", str(body), "-q"])
+    assert "is the body" in err and str(body) in err
+    assert body.read_bytes() == before
+
+
+@pytest.mark.parametrize("content", ["", "these are notes\n"])
+def test_check_of_a_file_that_is_not_step_says_so(content, tmp_path, capsys):
+    """Item 12: an empty or text .step was said to have "no tpms-cad header"."""
+    bad = tmp_path / "notes.step"
+    bad.write_text(content)
+    err = one_line(capsys, 2, ["check", str(bad), "-q"])
+    assert "is not a readable STEP file" in err and "header" not in err

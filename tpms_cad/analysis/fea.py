@@ -75,9 +75,15 @@ def material(name: str | None = None, youngs: float | None = None, poisson: floa
         return MATERIALS[key]
     if name is not None:
         raise InputError("give a material name or E and nu, not both")
-    if youngs is None or not (np.isfinite(youngs) and youngs > 0):
+    if poisson is None:
+        raise InputError("poisson is missing: Young's modulus is given, and a material needs Poisson's ratio "
+                         "with it (from -1 to 0.5, e.g. 0.3)", param="poisson")
+    if youngs is None:
+        raise InputError("youngs is missing: Poisson's ratio is given, and a material needs Young's modulus "
+                         "with it (a positive number of MPa, e.g. 110000)", param="youngs")
+    if not (np.isfinite(youngs) and youngs > 0):
         raise InputError(f"Young's modulus must be a positive number of MPa, got {youngs}")
-    if poisson is None or not (np.isfinite(poisson) and -1.0 < poisson < 0.5):
+    if not (np.isfinite(poisson) and -1.0 < poisson < 0.5):
         raise InputError(f"Poisson's ratio must be in (-1, 0.5), got {poisson}")
     return float(youngs), float(poisson)
 
@@ -106,9 +112,10 @@ def compress_step(step_path: str | os.PathLike, youngs: float, poisson: float, s
     Quadratic tets that fail the SICN bar curved are straightened (mesh.tets.tet_mesh's straighten;
     result.straight_sided) before giving up. force: solve on a mesh below the quality bar, and
     past the memory estimates."""
-    from ..mesh.tets import tet_mesh
+    from ..mesh.tets import check_element_size, tet_mesh
 
     _check_strain(strain)
+    check_element_size(size)
     progress = progress or Progress.quiet()
     curvature = curvature_elements(size, cell_size)
     t0 = time.perf_counter()

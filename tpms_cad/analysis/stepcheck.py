@@ -7,6 +7,7 @@ that is not a cap on the lattice box, planar facets included.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 
@@ -118,8 +119,45 @@ def header_spec_arguments(path: str | os.PathLike) -> dict:
     }
 
 
+STEP_MAGIC = b"ISO-10303-21;"
+HEADER_FRACTION_ERROR = 1e-3  # a header's porosity against its level's: 10-digit values agree far closer
+
+
+def _looks_like_step(path) -> bool:
+    """Whether the file opens as ISO 10303-21 does (its magic line; a byte-order mark or white
+    space before it allowed). Only asked where no header says what the file is: OCCT's
+    reader, which reads the whole file, has the last word."""
+    with open(path, "rb") as fh:
+        head = fh.read(256).lstrip(b"\xef\xbb\xbf \t\r\n")
+    return head.startswith(STEP_MAGIC)
+
+
+def _contradictions(path, h: dict, spec: LatticeSpec, from_level: bool, from_type: bool) -> None:
+    """Refuse a header whose claims disagree with what the spec was made from (the level, the
+    surface): a porosity or volume fraction that is not the level's, or not a number; an
+    equation beside a built-in surface that is not its expression."""
+    said = f"'{path}' has a tpms-cad header that contradicts itself"
+    if from_type and spec.surface.name != "custom" and "equation" in h:
+        if "".join(h["equation"].split()) != "".join(spec.surface.expression.split()):
+            raise InputError(f"{said}: equation={h['equation']} is not the {spec.surface.name}'s "
+                             f"({spec.surface.expression}) beside surface={h['surface']}")
+    if not from_level:
+        return
+    for key, level_says in (("porosity", spec.porosity), ("volume_fraction", spec.volume_fraction)):
+        if key not in h:
+            continue
+        claim = _header_number(path, h, key)
+        if not (math.isfinite(claim) and 0.0 <= claim <= 1.0):
+            raise InputError(f"'{path}' has a tpms-cad header with a bad {key}={h[key]!r} (a number from 0 to 1); "
+                             "give the porosity or level yourself")
+        if abs(claim - level_says) > HEADER_FRACTION_ERROR:
+            raise InputError(f"{said}: {key}={h[key]} but its level={h['level']} gives "
+                             f"{key.replace('_', ' ')} {level_says:.4g} (give the porosity or level yourself)")
+
+
 def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
-    """The spec to check against: what the user gave, the rest from the file's header."""
+    """The spec to check against: what the user gave, the rest from the file's header (which
+    must agree with itself where it is used)."""
     require_file(path)
     args = {k: v for k, v in given.items() if v is not None}
     header = header_spec_arguments(path)
@@ -133,16 +171,23 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
         header.pop("equation", None)
     merged = {**header, **args}
     if "type" not in merged and "equation" not in merged:
+        if not _looks_like_step(path):  # an empty or text file: not "a STEP file without our header"
+            raise InputError(f"'{path}' is not a readable STEP file")
         raise InputError(f"'{path}' has no tpms-cad header; say what it should be: the type (or an "
                          "equation) and the porosity or level (and the cell size and cells)")
     if "porosity" not in merged and "level" not in merged and "thickness" not in merged:
         raise InputError("say what the file should be: its porosity or level (or its wall thickness)")
     try:
-        return make_spec(merged.pop("type", None), **merged)
+        spec = make_spec(merged.pop("type", None), **merged)
     except InputError as exc:
         if exc.param in args or exc.param not in header:
             raise
         raise InputError(f"the header of '{path}' is not a valid lattice: {exc}") from None
+    if header:
+        _contradictions(path, read_step_parameters(path), spec,
+                        from_level=not {"porosity", "level", "thickness"} & set(args),
+                        from_type="type" not in args and "equation" not in args)
+    return spec
 
 
 def box_mismatch(box: Box, spec: LatticeSpec) -> str | None:
@@ -179,6 +224,8 @@ def check_step(path: str | os.PathLike, spec: LatticeSpec, max_fraction_error: f
     box = bounding_box(shape, 0.02 * spec.cell_size)
     failures = judge(check, spec.tolerance, spec.box_volume, spec.volume_fraction, max_fraction_error,
                      extra_volume=spec.plates_volume) + wall_failures(check, spec)
+    if check.solids > 1:  # a lattice is one solid; more (a copy, a stray body) also mislead the volume
+        failures.append(f"{check.solids} solids, not 1")
     mismatch = box_mismatch(box, spec)
     if mismatch:
         failures.append(mismatch)
