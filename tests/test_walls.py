@@ -88,3 +88,26 @@ def test_a_wall_past_the_reach_or_a_porosity_out_of_range_is_refused():
         constant_walls(surface, porosity=lo - 0.01)
     t, vf = constant_walls(surface, thickness=0.5 * hi * 2.0, cell_size=2.0)
     assert t == pytest.approx(hi) and vf == pytest.approx(mid.volume_fraction(0.5 * hi))
+
+
+@pytest.mark.parametrize("name", ["primitive", "gyroid"])
+def test_the_shipped_mid_surfaces_equal_a_measurement(name):
+    from dataclasses import asdict
+
+    from tpms_cad.field.walls import measure_mid_surface, shipped_mid_surfaces
+
+    surface = get_surface(name)
+    shipped = asdict(shipped_mid_surfaces()[surface.expression])
+    measured = asdict(measure_mid_surface(surface))
+    assert shipped.keys() == measured.keys()
+    for key, value in measured.items():
+        assert shipped[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+
+
+def test_types_lists_the_range_of_constant_walls():
+    from helpers import run_cli
+
+    r = run_cli("types")
+    assert r.returncode == 0
+    assert "constant walls: 0 < thickness < 0.3677 x cell size,  0.0716 < porosity < 1.0000" in r.stdout
+    assert "constant walls: not offered" in r.stdout  # the lidinoid

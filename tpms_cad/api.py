@@ -42,12 +42,13 @@ def _build(type: str | None, cells, **kw) -> Solid | Compound:
 
 def unit_cell(type: str | None = "gyroid", *, porosity: float | None = None, level: float | None = None,
               network: str = "sheet", cell_size: float | None = None, tolerance: float | None = None,
-              equation: str | None = None, field: Field | None = None, keep_fragments: bool = False,
-              force: bool = False) -> Solid | Compound:
+              equation: str | None = None, field: Field | None = None, walls: str | None = None,
+              thickness: float | None = None, keep_fragments: bool = False, force: bool = False) -> Solid | Compound:
     """One TPMS cell as a closed B-rep solid of B-spline faces and planar caps (mm).
 
     Args: as make_spec (type, porosity or level, network, cell_size, tolerance, equation, or
-        field: your own periodic field object in mm, which takes the type's place);
+        field: your own periodic field object in mm, which takes the type's place; walls
+        "constant" or a thickness in mm: the chapter's constant-thickness bilayer);
         keep_fragments as build_brep; force: return a body that failed its checks.
     Returns:
         build123d Solid (a Compound when fragments are kept).
@@ -55,13 +56,15 @@ def unit_cell(type: str | None = "gyroid", *, porosity: float | None = None, lev
         InputError: bad input. ValidationError: the body failed its checks and force is False.
     """
     return _build(type, 1, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                  tolerance=tolerance, equation=equation, field=field, keep_fragments=keep_fragments, force=force)
+                  tolerance=tolerance, equation=equation, field=field, walls=walls, thickness=thickness,
+                  keep_fragments=keep_fragments, force=force)
 
 
 def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 2, porosity: float | None = None,
             level: float | None = None, network: str = "sheet", cell_size: float | None = None,
             tolerance: float | None = None, equation: str | None = None, field: Field | None = None,
-            keep_fragments: bool = False, force: bool = False, plates: float = 0.0) -> Solid | Compound:
+            walls: str | None = None, thickness: float | None = None, keep_fragments: bool = False,
+            force: bool = False, plates: float = 0.0) -> Solid | Compound:
     """An N x N x N (or NX x NY x NZ) lattice; the cell's fitted geometry is reused by translation.
 
     Args: cells, then as unit_cell; plates: thickness in mm of solid plates fused on the bottom
@@ -72,8 +75,8 @@ def lattice(type: str | None = "gyroid", *, cells: int | tuple[int, int, int] = 
         InputError: bad input. ValidationError: the body failed its checks and force is False.
     """
     return _build(type, cells, porosity=porosity, level=level, network=network, cell_size=cell_size,
-                  tolerance=tolerance, equation=equation, field=field, keep_fragments=keep_fragments,
-                  force=force, plates=plates)
+                  tolerance=tolerance, equation=equation, field=field, walls=walls, thickness=thickness,
+                  keep_fragments=keep_fragments, force=force, plates=plates)
 
 
 def fill(body, type: str | None = "gyroid", *, porosity: float | None = None, level: float | None = None,

@@ -162,10 +162,21 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def cmd_types(args: argparse.Namespace) -> int:
     from ..spec import level_range, porosity_range
 
+    from ..errors import InputError
+    from ..field.walls import mid_surface
+
     for s in BUILTIN_SURFACES.values():
         print(f"{s.name:10} {s.label:5} F = {s.expression}")
         for net in Network:
             lo, hi = porosity_range(s, net)
             r = level_range(s, net)
             print(f"{'':17}{net:6}: {r.low:.4f} < c < {r.high:.4f},  {lo:.4f} < porosity < {hi:.4f}")
+        try:
+            mid = mid_surface(s)
+        except InputError:
+            print(f"{'':17}constant walls: not offered (F = 0 is not a smooth closed surface)")
+            continue
+        lo, hi = mid.porosity_range()
+        print(f"{'':17}constant walls: 0 < thickness < {mid.thickness_range[1]:.4f} x cell size,  "
+              f"{lo:.4f} < porosity < {hi:.4f}")
     return 0

@@ -71,24 +71,46 @@ class MidSurface:
         return float(brentq(lambda t: self.volume_fraction(t) - volume_fraction, 0.0, hi, xtol=1e-15, rtol=1e-15))
 
 
+MID_SURFACES_FILE = "data/mid_surfaces.json"  # scripts/make_mid_surfaces.py writes it
+
+
 @lru_cache(maxsize=16)
 def mid_surface(surface: Surface, lines: int = LINES) -> MidSurface:
-    """Measure F = 0 of the surface (see the module's text)."""
+    """F = 0 of the surface, measured (see the module's text): read from the shipped file when it
+    holds this surface's expression (the measure takes seconds), else measured; refused
+    (InputError) where Gauss-Bonnet gives no even integer."""
+    shipped = shipped_mid_surfaces().get(surface.expression) if lines == LINES else None
+    mid = shipped if shipped is not None else measure_mid_surface(surface, lines)
+    if abs(mid.euler_measured - mid.euler) > EULER_SLACK:
+        raise InputError(f"constant walls are not offered on the {surface.name} surface: Gauss-Bonnet over its "
+                         f"F = 0 gives chi = {mid.euler_measured:.3f}, not the even integer of a smooth closed "
+                         "surface", param="walls")
+    return mid
+
+
+@lru_cache(maxsize=1)
+def shipped_mid_surfaces() -> dict[str, MidSurface]:
+    """{expression: MidSurface} from MID_SURFACES_FILE (keyed by expression, as the level ranges
+    are: an edited built-in formula misses the file and is measured)."""
+    import json
+    from importlib import resources
+
+    text = resources.files("tpms_cad").joinpath(MID_SURFACES_FILE).read_text(encoding="utf-8")
+    return {entry["expression"]: MidSurface(**entry["measured"]) for entry in json.loads(text)["surfaces"].values()}
+
+
+def measure_mid_surface(surface: Surface, lines: int = LINES) -> MidSurface:
+    """Measure F = 0 of the surface: area, chi, kappa_max, nearest approach."""
     samples = level_samples(surface, 0.0, lines)
     H, K = curvatures(surface, samples.points)  # phase units
     euler_measured = float(np.sum(K * samples.weights) / TWO_PI)
-    euler = 2 * int(round(euler_measured / 2.0))
-    if abs(euler_measured - euler) > EULER_SLACK:
-        raise InputError(f"constant walls are not offered on the {surface.name} surface: Gauss-Bonnet over its "
-                         f"F = 0 gives chi = {euler_measured:.3f}, not the even integer of a smooth closed "
-                         "surface", param="walls")
     kappa = np.abs(H) + np.sqrt(np.maximum(H * H - K, 0.0))
     points = samples.points / TWO_PI
     normals = surface.gradient(*samples.points.T)
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
-    return MidSurface(area=float(samples.area / TWO_PI ** 2), euler=euler, euler_measured=euler_measured,
-                      kappa_max=float(kappa.max() * TWO_PI), approach=_nearest_approach(surface, points, normals),
-                      samples=len(points))
+    return MidSurface(area=float(samples.area / TWO_PI ** 2), euler=2 * int(round(euler_measured / 2.0)),
+                      euler_measured=euler_measured, kappa_max=float(kappa.max() * TWO_PI),
+                      approach=_nearest_approach(surface, points, normals), samples=len(points))
 
 
 def _nearest_approach(surface: Surface, points: np.ndarray, normals: np.ndarray, reach: float = 0.5,
