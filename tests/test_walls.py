@@ -22,7 +22,8 @@ def test_gauss_bonnet_gives_each_surface_its_euler_characteristic(name):
     assert mid.euler == CHI[name] and abs(mid.euler_measured - CHI[name]) < 0.01
 
 
-@pytest.mark.parametrize("name", ["primitive", "gyroid", "diamond"])
+@pytest.mark.parametrize("name", ["primitive", pytest.param("gyroid", marks=pytest.mark.slow),
+                                  pytest.param("diamond", marks=pytest.mark.slow)])
 def test_the_line_integral_area_is_the_marching_cubes_area(name):
     """Another way to the area: marching cubes of F = 0 on a 160^3 periodic grid (its
     triangles' area converges from below as h^2)."""
@@ -37,7 +38,8 @@ def test_the_line_integral_area_is_the_marching_cubes_area(name):
     assert mid_surface(surface).area == pytest.approx(area, rel=2e-3)
 
 
-@pytest.mark.parametrize("name,porosity", [("gyroid", 0.7), ("primitive", 0.5), ("diamond", 0.9)])
+@pytest.mark.parametrize("name,porosity", [("gyroid", 0.7), pytest.param("primitive", 0.5, marks=pytest.mark.slow),
+                                           pytest.param("diamond", 0.9, marks=pytest.mark.slow)])
 def test_steiner_thickness_gives_the_porosity_the_exact_distance_samples(name, porosity):
     """The wall solved from the porosity, then the band |d| <= T/2 of the exact distance
     sampled at 2 x 2^17 scrambled Sobol points: the same volume fraction to 5e-4."""
