@@ -51,12 +51,15 @@ class LevelSurface:
         that costs more than the Newton steps."""
         L = self.cell_size
         p = np.asarray(points, dtype=float).reshape(-1, 3)
-        if near:
-            x = project_onto_levels(self.field, p, self.level, iterations=3)
-        else:
-            _, index = self._tree.query(np.mod(p, L))
+        x = project_onto_levels(self.field, p, self.level, iterations=3) if near else p.copy()
+        # the nearest sample where no projection was asked for, or it did not reach the surface
+        # (a point near a critical point of F, where grad F vanishes)
+        seeded = ~self._on(x, 1e-3) if near else np.ones(len(p), bool)
+        if seeded.any():
+            q = p[seeded]
+            _, index = self._tree.query(np.mod(q, L))
             seed = self.samples[index]
-            x = seed + np.round((np.mod(p, L) - seed) / L) * L + (p - np.mod(p, L))  # the seed's copy nearest p
+            x[seeded] = seed + np.round((np.mod(q, L) - seed) / L) * L + (q - np.mod(q, L))  # its copy nearest q
         g = self.field.gradient(x)
         lam = np.einsum("ij,ij->i", p - x, g) / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300)
         done = np.zeros(len(p), bool)
@@ -70,7 +73,9 @@ class LevelSurface:
             J[:, :3, :3] = np.eye(3) + la[:, None, None] * h
             J[:, :3, 3] = g
             J[:, 3, :3] = g
-            step = np.linalg.solve(J, -r[..., None])[..., 0]
+            ok = np.abs(np.linalg.det(J)) > 1e-200  # a singular system (grad F = 0) takes no step
+            step = np.zeros((len(active), 4))
+            step[ok] = np.linalg.solve(J[ok], -r[ok][..., None])[..., 0]
             # no step longer than a tenth of a cell: a far point must not jump across the lattice
             length = np.linalg.norm(step[:, :3], axis=1)
             scale = np.minimum(1.0, 0.1 * L / np.maximum(length, 1e-300))
@@ -87,9 +92,10 @@ class LevelSurface:
             x[~converged] = project_onto_levels(self.field, x[~converged], self.level, iterations=20)
         return ClosestPoints(x, np.sign(f) * np.linalg.norm(p - x, axis=1), converged)
 
-    def _on(self, x: np.ndarray) -> np.ndarray:
+    def _on(self, x: np.ndarray, within: float = 1e-9) -> np.ndarray:
+        """Whether x lies on the level to `within` cells (first order)."""
         g = np.maximum(np.linalg.norm(self.field.gradient(x), axis=1), 1e-300)
-        return np.abs(self.field.value(x) - self.level) <= 1e-9 * g * self.cell_size
+        return np.abs(self.field.value(x) - self.level) <= within * g * self.cell_size
 
 
 class DistanceField:
@@ -99,11 +105,15 @@ class DistanceField:
     shape operator there (grad n in the tangent plane, eigenvalues the principal curvatures),
     so the principal curvatures of the level d are kappa / (1 + d kappa).
 
-    It is exact where the first-order distance d1 = F / |grad F| could put a point on either
-    side of +-h: within a factor 1 + eps of h, eps measured on this surface (1.5 x the largest
-    |d1 / d - 1| over random points with |d| from h / 2 to 2 h, plus 0.02). Elsewhere d1 stands
-    in: only the side of +-h matters there (the skeleton's samples, membership), near the
-    mid-surface d1 is already close, and near the medial axis the closest point is not unique."""
+    It is exact wherever a point could lie within the walls or near them; elsewhere only the
+    side of +-h matters (the skeleton's samples, membership), and |F| / G (G the largest
+    |grad F|, so never more than the distance: F changes by at most G per mm) stands in. A
+    point is "elsewhere" when that lower bound is past 1.05 h, or when its first-order
+    distance d1 = F / |grad F| is past h by a factor 1 + eps, eps measured on this surface
+    (1.5 x the largest |d1 / d - 1| over random points with |d| from h / 2 to 2 h, plus 0.02)
+    and small (below 0.5): on the P sheet d1 is far off near F's critical points, and there
+    the bound decides. Near the medial axis the closest point is not unique; the walls never
+    reach there."""
 
     def __init__(self, surface: Surface, cell_size: float, half_thickness: float, probes: int = 20_000) -> None:
         self.surface, self.cell_size = surface, float(cell_size)
@@ -120,7 +130,10 @@ class DistanceField:
         first = f / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
         near = (np.abs(exact) >= 0.5 * h) & (np.abs(exact) <= 2.0 * h)
         self.eps = 1.5 * float(np.max(np.abs(first[near] / exact[near] - 1.0), initial=0.0)) + 0.02
-        self.exact = (h / (1.0 + self.eps), h * (1.0 + self.eps))
+        self.exact = (h / (1.0 + self.eps), h * (1.0 + self.eps)) if self.eps < 0.5 else (0.0, np.inf)
+        n = 64  # the largest |grad F| on a grid, grown for what falls between its points
+        grid = (np.stack(np.meshgrid(*[np.arange(n) / n] * 3, indexing="ij"), axis=-1) * self.cell_size).reshape(-1, 3)
+        self.gradient_bound = 1.1 * float(np.max(np.linalg.norm(self.field.gradient(grid), axis=1)))
 
     def _evaluate(self, points: np.ndarray, hessian: bool = False):
         p = np.asarray(points, dtype=float)
@@ -130,7 +143,10 @@ class DistanceField:
         d = np.clip(f / gn, -self.cell_size, self.cell_size)  # no point is farther than a cell from F = 0
         grad = g / gn[:, None]
         hess = np.zeros((len(flat), 3, 3))
-        near = (np.abs(d) > self.exact[0]) & (np.abs(d) < self.exact[1])
+        near = (np.abs(d) > self.exact[0]) & (np.abs(d) < self.exact[1]) \
+            & (np.abs(f) <= 1.05 * self.half_thickness * self.gradient_bound)
+        far = np.abs(f) > 1.05 * self.half_thickness * self.gradient_bound
+        d[far] = np.sign(f[far]) * np.maximum(np.abs(f[far]) / self.gradient_bound, 1.05 * self.half_thickness)
         if near.any():
             found = self._level.closest(flat[near], near=True)
             d[near] = found.distance
