@@ -35,19 +35,24 @@ def compute() -> dict:
     return {"generated_by": "scripts/make_level_ranges.py (connectivity.valid_level_range)", "surfaces": surfaces}
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def write_or_check(doc: str, path: Path, compute_data) -> int:
+    """The generators' command line: write path from compute_data(), or with --check exit 1
+    when the file differs from a recomputation (scripts/make_mid_surfaces.py uses it too)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="compare with the file instead of writing it")
     args = ap.parse_args()
-    data = compute()
-    text = json.dumps(data, indent=2) + "\n"
+    text = json.dumps(compute_data(), indent=2) + "\n"
     if args.check:
-        same = PATH.exists() and PATH.read_text(encoding="utf-8") == text
-        print("up to date" if same else f"{PATH} differs from a recomputation")
+        same = path.exists() and path.read_text(encoding="utf-8") == text
+        print("up to date" if same else f"{path} differs from a recomputation")
         return 0 if same else 1
-    PATH.write_text(text, encoding="utf-8")
-    print(f"wrote {PATH}")
+    path.write_text(text, encoding="utf-8")
+    print(f"wrote {path}")
     return 0
+
+
+def main() -> int:
+    return write_or_check(__doc__, PATH, compute)
 
 
 if __name__ == "__main__":

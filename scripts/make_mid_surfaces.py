@@ -10,14 +10,15 @@ tests/test_walls.py recomputes entries of it.
 
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 from dataclasses import asdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from make_level_ranges import write_or_check  # noqa: E402
 from tpms_cad.field.surfaces import BUILTIN_SURFACES  # noqa: E402
 from tpms_cad.field.walls import MID_SURFACES_FILE, measure_mid_surface  # noqa: E402
 
@@ -31,17 +32,7 @@ def compute() -> dict:
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="compare with the file instead of writing it")
-    args = ap.parse_args()
-    text = json.dumps(compute(), indent=2) + "\n"
-    if args.check:
-        same = PATH.read_text(encoding="utf-8") == text
-        print("up to date" if same else f"{PATH} differs from a recomputation")
-        return 0 if same else 1
-    PATH.write_text(text, encoding="utf-8")
-    print(f"wrote {PATH}")
-    return 0
+    return write_or_check(__doc__, PATH, compute)
 
 
 if __name__ == "__main__":
