@@ -78,9 +78,9 @@ def test_a_constant_wall_stl_is_watertight_at_its_volume():
 
 
 @pytest.mark.parametrize("kwargs,match", [
-    (dict(network="solid", walls="constant", porosity=0.7), "constant walls are a sheet's"),
-    (dict(thickness=0.5), r"thickness 0.5 mm is outside the range of constant walls .* 0 < thickness < 0.3677 mm"),
-    (dict(walls="constant", porosity=0.05), r"porosity 0.05 is outside the range of constant walls .* 0.07\d+ < porosity"),
+    (dict(network="solid", walls="constant", porosity=0.7), "walls constant are a sheet's"),
+    (dict(thickness=0.5), r"thickness 0.5 mm is outside the range of constant walls .* 0 < thickness < 0.2942 mm"),
+    (dict(walls="constant", porosity=0.15), r"porosity 0.15 is outside the range of constant walls .* 0.197\d+ < porosity"),
     (dict(walls="constant", level=0.1), "constant walls take a thickness or a porosity"),
     (dict(walls="levelset", thickness=0.1), "a thickness makes constant walls, not level-set ones"),
     (dict(walls="thin", porosity=0.7), "walls must be one of levelset, constant"),
@@ -94,7 +94,7 @@ def test_inputs_constant_walls_cannot_take_are_refused_in_one_line(kwargs, match
 
 def test_the_command_line_refuses_a_wall_past_the_reach(tmp_path):
     r = run_cli("unitcell", "--type", "diamond", "--thickness", "0.9", "-o", str(tmp_path / "x.step"))
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "0 < thickness < 0.31" in r.stderr
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "0 < thickness < 0.249" in r.stderr
     assert list(tmp_path.iterdir()) == []
 
 

@@ -13,7 +13,7 @@ from tpms_cad.field.distance import LevelSurface
 from tpms_cad.field.surfaces import get_surface
 from tpms_cad.field.walls import constant_walls, mid_surface
 
-CHI = {"primitive": -4, "gyroid": -8, "diamond": -16, "iwp": -12}  # genus 3, 5, 9, 7 per cell
+CHI = {"primitive": -4, "gyroid": -8, "diamond": -16, "iwp": -12, "frd": -40}  # genus 3, 5, 9, 7, 21 per cell
 
 
 @pytest.mark.parametrize("name", list(CHI))
@@ -81,9 +81,9 @@ def test_a_wall_past_the_reach_or_a_porosity_out_of_range_is_refused():
     surface = get_surface("gyroid")
     mid = mid_surface(surface)
     hi = mid.thickness_range[1]
-    assert hi == pytest.approx(min(2 / mid.kappa_max, mid.approach), rel=1e-12)
+    assert hi == pytest.approx(0.8 * min(2 / mid.kappa_max, mid.approach), rel=1e-12)
     assert 0.1 < hi < 0.5
-    with pytest.raises(InputError, match=r"thickness 0.8 mm is outside .* 0 < thickness < 0.7\d+ mm"):
+    with pytest.raises(InputError, match=r"thickness 0.8 mm is outside .* 0 < thickness < 0.58\d+ mm"):
         constant_walls(surface, thickness=0.8, cell_size=2.0)
     lo = mid.porosity_range()[0]
     with pytest.raises(InputError, match=rf"{lo:.4f} < porosity < 1.0000"):
@@ -111,5 +111,32 @@ def test_types_lists_the_range_of_constant_walls():
 
     r = run_cli("types")
     assert r.returncode == 0
-    assert "constant walls: 0 < thickness < 0.3677 x cell size,  0.0716 < porosity < 1.0000" in r.stdout
+    assert "constant walls: 0 < thickness < 0.2942 x cell size,  0.1973 < porosity < 1.0000" in r.stdout
     assert "constant walls: not offered" in r.stdout  # the lidinoid
+
+
+@pytest.mark.parametrize("name", ["gyroid", "diamond"])
+def test_the_distance_field_and_the_check_find_the_closest_point_up_to_the_thickest_wall(name):
+    """At the thickest wall offered (T/2 = 0.8 of the reach) the walls' field and the check's
+    own distance agree with closest points seeded from a denser sample, on every point within
+    the wall; and the field's gradient and Hessian are its derivatives (central differences)."""
+    from tpms_cad.analysis.verify import mid_surface_distance
+    from tpms_cad.field.distance import DistanceField
+
+    surface = get_surface(name)
+    h = mid_surface(surface).thickness_range[1] / 2
+    field = DistanceField(surface, 1.0, h)
+    p = np.random.default_rng(9).uniform(0, 1, size=(6000, 3))
+    truth = LevelSurface(surface, 1.0, lines=160).closest(p).distance
+    value = field.value(p)
+    assert np.array_equal(np.abs(value) <= h, np.abs(truth) <= h)
+    wall = np.abs(truth) <= h
+    assert np.max(np.abs(value[wall] - truth[wall])) < 1e-9
+    assert np.max(np.abs(mid_surface_distance(surface, 1.0, p[wall]) - np.abs(truth[wall]))) < 1e-8
+    near = p[(np.abs(truth) > 0.2 * h) & (np.abs(truth) < 0.9 * h)][:200]
+    step = 1e-6
+    eye = np.eye(3) * step
+    fd_grad = np.stack([(field.value(near + e) - field.value(near - e)) / (2 * step) for e in eye], axis=-1)
+    fd_hess = np.stack([(field.gradient(near + e) - field.gradient(near - e)) / (2 * step) for e in eye], axis=-1)
+    assert np.max(np.abs(field.gradient(near) - fd_grad)) < 1e-6
+    assert np.max(np.abs(field.hessian(near) - fd_hess)) < 1e-3 * max(1.0, np.max(np.abs(fd_hess)))

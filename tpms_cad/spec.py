@@ -309,13 +309,13 @@ def _constant_walls(surface: Surface, network: Network, walls: str, thickness: f
     if kind not in WALLS:
         raise InputError(f"walls must be one of {', '.join(WALLS)}, got {walls!r}", param="walls")
     if kind == "levelset":
-        raise InputError("a thickness makes constant walls, not level-set ones: give walls 'constant' (or no "
-                         "walls) with it", param="thickness")
+        raise InputError("a thickness makes constant walls, not level-set ones: leave out walls levelset, or "
+                         "say constant", param="thickness")
     if field is not None:
         raise InputError("constant walls are offset from a built-in type's or an equation's F = 0, not a field",
                          param="field")
     if network is not Network.SHEET:
-        raise InputError("constant walls are a sheet's (the band around F = 0); a solid network has no wall",
+        raise InputError("walls constant are a sheet's (the band around F = 0); a solid network has no wall",
                          param="walls")
     if level is not None:
         raise InputError("a level sets the level-set sheet; constant walls take a thickness or a porosity",

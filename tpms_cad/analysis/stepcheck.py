@@ -151,7 +151,8 @@ def _contradictions(path, h: dict, spec: LatticeSpec, from_level: bool, from_typ
             raise InputError(f"'{path}' has a tpms-cad header with a bad {key}={h[key]!r} (a number from 0 to 1); "
                              "give the porosity or level yourself")
         if abs(claim - level_says) > HEADER_FRACTION_ERROR:
-            raise InputError(f"{said}: {key}={h[key]} but its level={h['level']} gives "
+            made_of = f"thickness={h['thickness']}" if h.get("walls") == "constant" else f"level={h['level']}"
+            raise InputError(f"{said}: {key}={h[key]} but its {made_of} gives "
                              f"{key.replace('_', ' ')} {level_says:.4g} (give the porosity or level yourself)")
 
 
@@ -164,8 +165,11 @@ def spec_for_file(path: str | os.PathLike, **given) -> LatticeSpec:
     if "porosity" in args or "level" in args or "thickness" in args:
         header.pop("level", None)
         header.pop("thickness", None)
-    if args.get("walls") == "levelset":
+    if args.get("walls") == "levelset" or "level" in args:  # the user says the file is a level-set sheet
         header.pop("thickness", None)
+        header.pop("walls", None)
+    if args.get("walls") == "constant":  # the user says constant walls: the header's level is not theirs
+        header.pop("level", None)
     if "type" in args or "equation" in args:
         header.pop("type", None)
         header.pop("equation", None)

@@ -9,6 +9,7 @@ with fewer than two faces; volume: BRepGProp.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from OCP.BRepAdaptor import BRepAdaptor_Surface
@@ -176,13 +177,31 @@ def level_set_distance(boundaries: list[Boundary], points: np.ndarray, iteration
     return np.linalg.norm(p - points, axis=1) + np.where(step_len > 1e-12 * cell_size, step_len, 0.0)
 
 
+@lru_cache(maxsize=8)
+def _mid_surface_seeds(surface: Surface, cell_size: float, n: int = 96):
+    """Vertices of a marching-cubes mesh of F = 0 over one cell and a periodic KD-tree of them:
+    this module's own starting points (not the builder's line samples)."""
+    from scipy.spatial import cKDTree
+    from skimage.measure import marching_cubes
+
+    g = np.arange(n + 1) * (2 * np.pi / n)
+    verts = marching_cubes(surface.value(g[:, None, None], g[None, :, None], g[None, None, :]), 0.0,
+                           spacing=(cell_size / n,) * 3)[0]
+    verts = np.mod(verts, cell_size)
+    return verts, cKDTree(verts, boxsize=cell_size)
+
+
 def mid_surface_distance(surface: Surface, cell_size: float, points: np.ndarray, iterations: int = 200) -> np.ndarray:
     """Distance from each point to F = 0, by this module's own iteration (not field/distance.py's
-    Newton, which built the walls): the foot x is pulled onto F = 0 along grad F, then slid in
-    the tangent plane toward the point, until it moves less than 1e-13 L. It converges for
-    points within the surface's reach, where a wall's faces are."""
+    Newton, which built the walls): from the nearest vertex of a marching-cubes mesh of F = 0,
+    the foot x is pulled onto F = 0 along grad F, then slid in the tangent plane toward the
+    point, until it moves less than 1e-13 L. Seeded so, it finds the closest point (not some
+    other foot) for points within the surface's reach, where a wall's faces are."""
     p = np.asarray(points, dtype=float)
-    x = p.copy()
+    verts, tree = _mid_surface_seeds(surface, float(cell_size))
+    _, index = tree.query(np.mod(p, cell_size))
+    seed = verts[index]
+    x = seed + np.round((np.mod(p, cell_size) - seed) / cell_size) * cell_size + (p - np.mod(p, cell_size))
     for _ in range(iterations):
         f, g = surface.field_and_gradient(x, cell_size)
         x = x - (f / np.maximum(np.einsum("ij,ij->i", g, g), 1e-300))[:, None] * g

@@ -148,7 +148,10 @@ class DistanceField:
         far = np.abs(f) > 1.05 * self.half_thickness * self.gradient_bound
         d[far] = np.sign(f[far]) * np.maximum(np.abs(f[far]) / self.gradient_bound, 1.05 * self.half_thickness)
         if near.any():
-            found = self._level.closest(flat[near], near=True)
+            # a gradient projection seeds Newton only where the first order is good (a finite
+            # shell); elsewhere (eps large) it may lead to a stationary point that is not the
+            # closest, so the nearest sample seeds it
+            found = self._level.closest(flat[near], near=bool(np.isfinite(self.exact[1])))
             d[near] = found.distance
             gf = self.field.gradient(found.foot)
             n = gf / np.linalg.norm(gf, axis=1, keepdims=True)

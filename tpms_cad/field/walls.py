@@ -32,6 +32,10 @@ from .surfaces import TWO_PI, Surface
 LINES = 128  # lines per axis for the mid-surface's samples (area, curvature, normals)
 RAY_STEP = 1.0 / 512  # of the cell: the normal lines' sampling for the nearest approach
 EULER_SLACK = 0.05  # how far the measured chi may sit from its even integer
+# Half the wall is offered up to this share of the reach: near the reach the closest point of
+# a band point is nearly ambiguous (two parts of F = 0 almost as near), and builds there are
+# untested (the slow grid's thickest, P at porosity 0.5, is at 0.70 of it)
+REACH_SHARE = 0.8
 
 
 @dataclass(frozen=True)
@@ -52,10 +56,10 @@ class MidSurface:
 
     @property
     def thickness_range(self) -> tuple[float, float]:
-        """(0, largest T) of walls this surface carries: T / 2 below the reach, and the band's
-        volume still growing with T (A + (pi / 2) chi T^2 > 0)."""
+        """(0, largest T) of walls this surface carries: T / 2 below REACH_SHARE of the reach,
+        and the band's volume still growing with T (A + (pi / 2) chi T^2 > 0)."""
         grows = math.sqrt(2.0 * self.area / (math.pi * -self.euler)) if self.euler < 0 else math.inf
-        return 0.0, min(2.0 * self.reach, grows)
+        return 0.0, min(2.0 * REACH_SHARE * self.reach, grows)
 
     def volume_fraction(self, thickness: float) -> float:
         """The band's volume per cell of edge 1 at wall thickness T (Steiner, exact in range)."""
@@ -82,7 +86,7 @@ def mid_surface(surface: Surface, lines: int = LINES) -> MidSurface:
     shipped = shipped_mid_surfaces().get(surface.expression) if lines == LINES else None
     mid = shipped if shipped is not None else measure_mid_surface(surface, lines)
     if abs(mid.euler_measured - mid.euler) > EULER_SLACK:
-        raise InputError(f"constant walls are not offered on the {surface.name} surface: Gauss-Bonnet over its "
+        raise InputError(f"walls constant are not offered on the {surface.name} surface: Gauss-Bonnet over its "
                          f"F = 0 gives chi = {mid.euler_measured:.3f}, not the even integer of a smooth closed "
                          "surface", param="walls")
     return mid
@@ -154,7 +158,7 @@ def constant_walls(surface: Surface, *, thickness: float | None = None, porosity
         if not (math.isfinite(t) and 0.0 < t < t_hi):
             raise InputError(f"thickness {t:g} mm is outside the range of constant walls on the {surface.name} "
                              f"surface at cell size {cell_size:g} mm: 0 < thickness < {t_hi:.4g} mm (half of it "
-                             "must stay below the surface's reach)", param="thickness")
+                             f"must stay below {REACH_SHARE:g} of the surface's reach)", param="thickness")
         return t, mid.volume_fraction(t / cell_size)
     p = float(porosity)
     lo, hi = mid.porosity_range()
