@@ -10,7 +10,7 @@ from pathlib import Path
 
 from tpms_cad.errors import InputError
 from tpms_cad.field.surfaces import get_surface
-from tpms_cad.field.walls import constant_walls, mid_surface
+from tpms_cad.field.walls import constant_walls, measure_mid_surface, mid_surface
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "walls_table.md"
 TYPES = ["primitive", "gyroid", "diamond", "iwp", "frd", "lidinoid"]
@@ -23,12 +23,13 @@ def main() -> None:
     for name in TYPES:
         surface = get_surface(name)
         t0 = time.perf_counter()
+        measure_mid_surface(surface)  # what data/mid_surfaces.json saves a command: the measure's seconds
+        seconds = time.perf_counter() - t0
         try:
             mid = mid_surface(surface)
         except InputError as exc:
             rows.append(f"| {name} | {exc} | | | | | | |")
             continue
-        seconds = time.perf_counter() - t0
         lo, _ = mid.porosity_range()
         rows.append(f"| {name} | {mid.area:.5f} | {mid.euler} ({mid.euler_measured:.4f}) | {mid.kappa_max:.3f} | "
                     f"{mid.approach:.4f} | {mid.thickness_range[1]:.4f} | {lo:.4f} | {seconds:.1f} |")
@@ -46,7 +47,7 @@ def main() -> None:
         "A: area of F = 0 per cell; chi: its Euler characteristic per cell (Gauss-Bonnet over the",
         "line-integral samples, the measured value in brackets); kappa_max: the largest principal",
         "curvature; approach: the nearest approach of two distant parts along a normal; T max: the",
-        "thickest wall, 2 min(1 / kappa_max, approach / 2) (and the band still growing with T);",
+        "thickest wall offered, 2 x 0.8 min(1 / kappa_max, approach / 2) (and the band still growing with T);",
         "P min: the lowest porosity of constant walls; s: seconds to measure (one process).",
         "",
         "| type | A | chi | kappa_max | approach | T max | P min | s |",
