@@ -95,12 +95,6 @@ def brep_memory(spec: LatticeSpec) -> float:
     return BREP_BASE_BYTES + BREP_BYTES_PER_CELL * float(np.prod(spec.cells))
 
 
-def fill_brep_memory(spec: LatticeSpec) -> float:
-    """Peak bytes of a B-rep `fill`, at least: the covering lattice's build (spec.cells over the
-    body's box), as brep_memory; the booleans work on its boundary cells and the body's faces."""
-    return brep_memory(spec)
-
-
 def fill_stl_memory(spec: LatticeSpec, resolution: int, samples: float, cells: float) -> float:
     """Peak bytes of an STL `fill`: its grid of `samples` points (the body's distance, the
     field, the distance transform's work arrays for a mesh body) and the triangles of the

@@ -157,7 +157,8 @@ def level_set_distance(boundaries: list[Boundary], points: np.ndarray, iteration
     the surface). A point still moving after
     `iterations` gets its last step's length added, so a deviation is never reported smaller
     than it was measured."""
-    field, cell_size = field_of(boundaries), field_of(boundaries).length
+    field = field_of(boundaries)
+    cell_size = field.length
     f0 = field.value(points)
     lv = np.asarray(levels_of(boundaries))
     target = lv[np.argmin(np.abs(f0[:, None] - lv[None, :]), axis=1)]

@@ -56,7 +56,7 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
     stl_resolution: plan an STL (samples per cell edge) instead of a B-rep. A fill whose
     memory estimate (budget) exceeds what is available is refused unless memory_force."""
     from ..brep.cells import build_skeleton
-    from ..budget import check_memory, fill_brep_memory, fill_stl_memory
+    from ..budget import brep_memory, check_memory, fill_stl_memory
 
     lo, hi = body.bounds()
     extent = hi - lo
@@ -93,7 +93,8 @@ def plan_fill(body: Body, type: str | None = "gyroid", *, porosity: float | None
                          f"cells, more than {MAX_CELLS} along an axis: bigger cells, or STL output (-o part.stl)",
                          param="cell_size")
     spec = replace(cell, cells=cells)  # the level is solved once (cells are checked above)
-    check_memory(fill_brep_memory(spec), f"a fill of {body.name} with {spec.cells_label} cells of {cell_size:g} mm",
+    # the covering lattice's build is the peak; the booleans work on its boundary cells and the body's faces
+    check_memory(brep_memory(spec), f"a fill of {body.name} with {spec.cells_label} cells of {cell_size:g} mm",
                  memory_force)
     skeleton = build_skeleton(spec)
     per_cell = len(skeleton.charts) + 6
