@@ -1,9 +1,9 @@
 """Exact distance to a level surface: each point's closest point on F = level, by Newton on
 the Lagrange conditions, seeded at the nearest of a dense sample of the surface.
 
-The first-order distance (F - level) / |grad F| is not the distance off the surface (on the
-gyroid it is 4 % off at 0.05 L and 18 % at 0.1 L), so what a constant wall is measured by must
-be this one. The closest point x of p satisfies p - x = lambda grad F(x), F(x) = level: four
+The first-order distance (F - level) / |grad F| is not the distance off the surface (it drifts
+with the curvature, by several percent at a wall's half-thickness: docs/walls.md), so what a
+constant wall is measured by must be this one. The closest point x of p satisfies p - x = lambda grad F(x), F(x) = level: four
 equations in (x, lambda), solved with the Hessian of F. Seeded at the nearest sample (a
 periodic KD-tree over the cell), Newton converges to the closest point wherever p is within
 the surface's reach; farther away, where it may not converge (near the medial axis), the

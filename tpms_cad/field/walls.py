@@ -33,8 +33,8 @@ LINES = 128  # lines per axis for the mid-surface's samples (area, curvature, no
 RAY_STEP = 1.0 / 512  # of the cell: the normal lines' sampling for the nearest approach
 EULER_SLACK = 0.05  # how far the measured chi may sit from its even integer
 # Half the wall is offered up to this share of the reach: near the reach the closest point of
-# a band point is nearly ambiguous (two parts of F = 0 almost as near), and builds there are
-# untested (the slow grid's thickest, P at porosity 0.5, is at 0.70 of it)
+# a band point is nearly ambiguous (two parts of F = 0 almost as near), and no build past it is
+# tested (docs/walls.md, The range)
 REACH_SHARE = 0.8
 
 
